@@ -1,0 +1,69 @@
+"""Maze layouts: compact room grids expanded to metric cell layouts.
+
+A *compact* maze is a grid in which rooms sit at odd (row, col) positions, the
+cells between two rooms are passages ('.') or walls ('#'), and even/even cells are
+always walls. :func:`expand` turns it into a layout of square cells in which each
+room is ``room`` cells wide and each wall ``wall`` cells thick, with an ``L``
+location point at the centre of every room. :func:`perfect_maze` draws a random
+spanning tree of rooms (recursive backtracking): every room is reachable and there
+are no loops, so a wall-following explorer visits every room on each tour.
+(labmaze's RandomMaze always adds open areas and loops, so it cannot give this.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .spec import FLOOR, LOCATION, WALL
+
+
+def perfect_maze(rooms_y: int, rooms_x: int, seed: int) -> list[str]:
+    """A compact ``(2 rooms_y + 1) x (2 rooms_x + 1)`` maze without loops.
+
+    Args:
+      rooms_y, rooms_x: number of rooms along each axis.
+      seed: seed of the numpy random state that chooses the tree.
+
+    Returns:
+      The compact grid, one string per row.
+    """
+    if rooms_y < 1 or rooms_x < 1:
+        raise ValueError(f"rooms_y, rooms_x = {rooms_y}, {rooms_x}: both must be >= 1")
+    rng = np.random.RandomState(seed)
+    grid = np.full((2 * rooms_y + 1, 2 * rooms_x + 1), WALL)
+    seen = np.zeros((rooms_y, rooms_x), bool)
+    stack = [(0, 0)]
+    seen[0, 0] = True
+    grid[1, 1] = FLOOR
+    while stack:
+        y, x = stack[-1]
+        options = [(y + dy, x + dx) for dy, dx in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                   if 0 <= y + dy < rooms_y and 0 <= x + dx < rooms_x and not seen[y + dy, x + dx]]
+        if not options:
+            stack.pop()
+            continue
+        ny, nx = options[rng.randint(len(options))]
+        seen[ny, nx] = True
+        grid[2 * ny + 1, 2 * nx + 1] = FLOOR
+        grid[y + ny + 1, x + nx + 1] = FLOOR
+        stack.append((ny, nx))
+    return ["".join(row) for row in grid]
+
+
+def expand(compact: list[str], room: int = 3, wall: int = 1) -> list[str]:
+    """Expands a compact maze: rooms and passages ``room`` cells wide, walls ``wall`` thick.
+
+    Room centres (odd, odd compact cells that are floor) get an ``L``; ``room`` must be odd.
+    """
+    if room % 2 == 0 or room < 1 or wall < 1:
+        raise ValueError(f"room = {room}, wall = {wall}: room must be odd and both >= 1")
+    grid = np.array([list(r) for r in compact])
+    sizes_y = [room if i % 2 else wall for i in range(grid.shape[0])]
+    sizes_x = [room if j % 2 else wall for j in range(grid.shape[1])]
+    out = np.repeat(np.repeat(grid, sizes_y, axis=0), sizes_x, axis=1)
+    starts_y, starts_x = np.cumsum([0] + sizes_y[:-1]), np.cumsum([0] + sizes_x[:-1])
+    for i in range(1, grid.shape[0], 2):
+        for j in range(1, grid.shape[1], 2):
+            if grid[i, j] == FLOOR:
+                out[starts_y[i] + room // 2, starts_x[j] + room // 2] = LOCATION
+    return ["".join(row) for row in out]

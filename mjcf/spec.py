@@ -1,0 +1,345 @@
+"""World specs: a text layout plus metadata, parsed and validated into frozen dataclasses.
+
+A world file is TOML. Its ``layout`` is a grid of characters, one per square cell
+of ``cell_size`` metres:
+
+    ``#`` wall    ``.`` floor    ``L`` floor with a location point at the cell centre
+    ``S`` robot start (floor)    ``T`` target (floor, a target box at the cell centre)
+
+World frame: x grows to the right (columns), y grows upwards (rows read bottom up);
+the lower-left corner of the layout is (0, 0). The centre of the cell in row ``r``
+(0 = top line of the text) and column ``c`` is ``((c + .5) s, (n_rows - r - .5) s)``.
+Location points are numbered 0, 1, ... in reading order (top line first, left to
+right). Every other coordinate in the file (event lines, obstacles) is in metres.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+WALL, FLOOR, LOCATION, START, TARGET = "#", ".", "L", "S", "T"
+LAYOUT_CHARS = frozenset({WALL, FLOOR, LOCATION, START, TARGET})
+MAX_CELLS = 512 * 512
+
+
+class SpecError(ValueError):
+    """A world spec that cannot be used; the message names the field and the value."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotSpec:
+    radius: float = 0.1          # chassis sphere radius [m]
+    speed: float = 0.2           # constant forward speed [m/s]
+    max_turn_deg: float = 15.0   # steering adjustment limit per control step (paper sec. 3)
+    start_heading_deg: float = 0.0
+    start_location: int = -1     # start at this location point instead of an 'S' cell
+
+
+@dataclasses.dataclass(frozen=True)
+class SensorSpec:
+    range: float = 1.5           # distance at which a reading saturates to 1 [m]
+    noise_sigma: float = 0.02    # std of Gaussian noise on normalised distances
+
+
+@dataclasses.dataclass(frozen=True)
+class EventLine:
+    """A trigger line: crossing the segment p0-p1 along ``direction`` starts event ``id``."""
+    id: int
+    name: str
+    p0: tuple[float, float]
+    p1: tuple[float, float]
+    direction: tuple[float, float]
+    duration: int                # label length in resampled samples
+
+
+@dataclasses.dataclass(frozen=True)
+class TargetSpec:
+    capture_radius: float = 0.25     # robot centre to target centre [m]
+    refractory_steps: int = 600      # steps a captured target stays away before it is put back
+    half_size: float = 0.08
+
+
+@dataclasses.dataclass(frozen=True)
+class ObstacleSpec:
+    """A dynamic obstacle (a mocap box).
+
+    ``blink``: stands at ``p0``; appears and disappears after exponentially distributed
+    intervals of mean ``mean_interval_steps``; never appears within ``clearance`` of the robot.
+    ``patrol``: moves back and forth between ``p0`` and ``p1`` at ``speed``; pauses while the
+    robot is within ``clearance`` of it, so it never pushes the robot.
+    """
+    kind: str
+    p0: tuple[float, float]
+    p1: tuple[float, float]
+    half_size: tuple[float, float]
+    speed: float = 0.0
+    mean_interval_steps: float = 0.0
+    clearance: float = 0.15
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldSpec:
+    name: str
+    description: str
+    cell_size: float
+    layout: tuple[str, ...]
+    robot: RobotSpec
+    sensors: SensorSpec
+    timestep: float = 0.02
+    wall_height: float = 0.3
+    events: tuple[EventLine, ...] = ()
+    targets: TargetSpec = TargetSpec()
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    paper: str = ""
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return len(self.layout), len(self.layout[0])
+
+    @property
+    def size(self) -> tuple[float, float]:
+        rows, cols = self.shape
+        return cols * self.cell_size, rows * self.cell_size
+
+    def cell_centre(self, row: int, col: int) -> tuple[float, float]:
+        rows = self.shape[0]
+        return ((col + 0.5) * self.cell_size, (rows - row - 0.5) * self.cell_size)
+
+    def cells(self, char: str) -> list[tuple[int, int]]:
+        return [(r, c) for r, line in enumerate(self.layout) for c, ch in enumerate(line) if ch == char]
+
+    @property
+    def location_points(self) -> tuple[tuple[float, float], ...]:
+        return tuple(self.cell_centre(r, c) for r, c in self.cells(LOCATION))
+
+    @property
+    def target_points(self) -> tuple[tuple[float, float], ...]:
+        return tuple(self.cell_centre(r, c) for r, c in self.cells(TARGET))
+
+    @property
+    def start_point(self) -> tuple[float, float]:
+        if self.robot.start_location >= 0:
+            return self.location_points[self.robot.start_location]
+        return self.cell_centre(*self.cells(START)[0])
+
+    def is_wall(self, x: float, y: float) -> bool:
+        rows, cols = self.shape
+        c, r = math.floor(x / self.cell_size), rows - 1 - math.floor(y / self.cell_size)
+        return not (0 <= r < rows and 0 <= c < cols) or self.layout[r][c] == WALL
+
+
+# ----------------------------------------------------------------------------- parsing
+
+def _err(world: str, field: str, value: Any, why: str) -> SpecError:
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return SpecError(f"world {world!r}: field {field!r} = {text}: {why}")
+
+
+def _take(world: str, table: Any, prefix: str, fields: dict[str, type], required: set[str]) -> dict:
+    if not isinstance(table, dict):
+        raise _err(world, prefix.rstrip(".") or "<root>", table, "must be a table")
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise _err(world, prefix + unknown[0], table[unknown[0]],
+                   f"unknown key (known: {', '.join(sorted(fields))})")
+    missing = sorted(required - set(table))
+    if missing:
+        raise _err(world, prefix + missing[0], None, "missing")
+    out = {}
+    for key, value in table.items():
+        out[key] = _typed(world, prefix + key, value, fields[key])
+    return out
+
+
+def _typed(world: str, field: str, value: Any, kind: Any) -> Any:
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise _err(world, field, value, "must be a finite number")
+        return float(value)
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise _err(world, field, value, "must be an integer")
+        return value
+    if kind is str:
+        if not isinstance(value, str):
+            raise _err(world, field, value, "must be a string")
+        return value
+    if kind == "point":
+        if (not isinstance(value, list) or len(value) != 2
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                       for v in value)):
+            raise _err(world, field, value, "must be a list of two finite numbers [x, y] in metres")
+        return (float(value[0]), float(value[1]))
+    return value  # tables and lists are checked by their own parsers
+
+
+def _positive(world: str, field: str, value: float, upper: float | None = None) -> None:
+    if not value > 0 or (upper is not None and value > upper):
+        bound = f"must be > 0" + (f" and <= {upper}" if upper is not None else "")
+        raise _err(world, field, value, bound)
+
+
+def _parse_layout(world: str, text: Any) -> tuple[str, ...]:
+    if not isinstance(text, str):
+        raise _err(world, "layout", text, "must be a multi-line string")
+    lines = [line.strip() for line in text.strip("\n").splitlines()]
+    lines = [line for line in lines if line]
+    if len(lines) < 3:
+        raise _err(world, "layout", text, "needs at least 3 rows")
+    width = len(lines[0])
+    for r, line in enumerate(lines):
+        if len(line) != width:
+            raise _err(world, f"layout[{r}]", line, f"has {len(line)} columns, row 0 has {width}")
+        for c, ch in enumerate(line):
+            if ch not in LAYOUT_CHARS:
+                raise _err(world, f"layout[{r}][{c}]", ch,
+                           f"unknown character (use {' '.join(sorted(LAYOUT_CHARS))})")
+    if width < 3:
+        raise _err(world, "layout", text, "needs at least 3 columns")
+    if len(lines) * width > MAX_CELLS:
+        raise _err(world, "layout", f"{len(lines)}x{width}", f"more than {MAX_CELLS} cells")
+    border = lines[0] + lines[-1] + "".join(line[0] + line[-1] for line in lines)
+    if set(border) != {WALL}:
+        raise _err(world, "layout", "border", "the outer ring of cells must all be walls '#'")
+    return tuple(lines)
+
+
+def parse_world(data: dict, name: str) -> WorldSpec:
+    """Builds a validated :class:`WorldSpec` from a parsed TOML table."""
+    top = _take(name, data, "", {
+        "name": str, "description": str, "paper": str, "cell_size": float, "timestep": float,
+        "wall_height": float, "layout": str, "robot": dict, "sensors": dict, "events": list,
+        "targets": dict, "obstacles": list,
+    }, {"name", "cell_size", "layout"})
+    world = top.get("name", name)
+    _positive(world, "cell_size", top["cell_size"], 10.0)
+    layout = _parse_layout(world, data["layout"])
+    robot = RobotSpec(**_take(world, data.get("robot", {}), "robot.", {
+        "radius": float, "speed": float, "max_turn_deg": float, "start_heading_deg": float,
+        "start_location": int}, set()))
+    _positive(world, "robot.radius", robot.radius, top["cell_size"] * 1.5)
+    _positive(world, "robot.speed", robot.speed, 5.0)
+    _positive(world, "robot.max_turn_deg", robot.max_turn_deg, 90.0)
+    starts = sum(line.count(START) for line in layout)
+    n_locations = sum(line.count(LOCATION) for line in layout)
+    if robot.start_location >= 0:
+        if starts:
+            raise _err(world, "robot.start_location", robot.start_location,
+                       "give either an 'S' cell in the layout or robot.start_location, not both")
+        if robot.start_location >= n_locations:
+            raise _err(world, "robot.start_location", robot.start_location,
+                       f"the layout has {n_locations} location points 'L'")
+    elif starts != 1:
+        raise _err(world, "layout", f"{starts} 'S' cells",
+                   "needs exactly one robot start 'S' (or robot.start_location)")
+    sensors = SensorSpec(**_take(world, data.get("sensors", {}), "sensors.", {
+        "range": float, "noise_sigma": float}, set()))
+    _positive(world, "sensors.range", sensors.range, 100.0)
+    if not 0 <= sensors.noise_sigma <= 1:
+        raise _err(world, "sensors.noise_sigma", sensors.noise_sigma, "must be in [0, 1]")
+    timestep = top.get("timestep", 0.02)
+    _positive(world, "timestep", timestep, 1.0)
+    if robot.speed * timestep > robot.radius:
+        raise _err(world, "robot.speed", robot.speed,
+                   f"moves more than the robot radius in one timestep of {timestep} s")
+    wall_height = top.get("wall_height", 0.3)
+    _positive(world, "wall_height", wall_height, 10.0)
+
+    events = []
+    for i, table in enumerate(_list(world, "events", data.get("events", []))):
+        f = _take(world, table, f"events[{i}].", {
+            "id": int, "name": str, "p0": "point", "p1": "point", "direction": "point",
+            "duration": int}, {"id", "p0", "p1", "direction", "duration"})
+        if not 1 <= f["id"] <= 64:
+            raise _err(world, f"events[{i}].id", f["id"], "must be in 1..64 (0 means no event)")
+        if f["duration"] < 1:
+            raise _err(world, f"events[{i}].duration", f["duration"], "must be >= 1 resampled sample")
+        if math.hypot(*f["direction"]) == 0:
+            raise _err(world, f"events[{i}].direction", list(f["direction"]), "must be non-zero")
+        if f["p0"] == f["p1"]:
+            raise _err(world, f"events[{i}].p1", list(f["p1"]), "must differ from p0")
+        events.append(EventLine(name=f.get("name", f"event {f['id']}"), **{k: v for k, v in f.items() if k != "name"}))
+    ids = [e.id for e in events]
+    if sorted(ids) != list(range(1, len(ids) + 1)):
+        raise _err(world, "events", ids, "ids must be 1..n, each once")
+
+    targets = TargetSpec(**_take(world, data.get("targets", {}), "targets.", {
+        "capture_radius": float, "refractory_steps": int, "half_size": float}, set()))
+    _positive(world, "targets.capture_radius", targets.capture_radius)
+    _positive(world, "targets.half_size", targets.half_size, top["cell_size"])
+    if targets.refractory_steps < 0:
+        raise _err(world, "targets.refractory_steps", targets.refractory_steps, "must be >= 0")
+
+    obstacles = []
+    for i, table in enumerate(_list(world, "obstacles", data.get("obstacles", []))):
+        f = _take(world, table, f"obstacles[{i}].", {
+            "kind": str, "p0": "point", "p1": "point", "half_size": "point", "speed": float,
+            "mean_interval_steps": float, "clearance": float}, {"kind", "p0", "half_size"})
+        f.setdefault("p1", f["p0"])
+        if f["kind"] not in ("blink", "patrol"):
+            raise _err(world, f"obstacles[{i}].kind", f["kind"], "must be 'blink' or 'patrol'")
+        for j, h in enumerate(f["half_size"]):
+            _positive(world, f"obstacles[{i}].half_size[{j}]", h, 10.0)
+        if f["kind"] == "patrol":
+            _positive(world, f"obstacles[{i}].speed", f.get("speed", 0.0), robot.speed)
+        else:
+            _positive(world, f"obstacles[{i}].mean_interval_steps", f.get("mean_interval_steps", 0.0))
+        obstacles.append(ObstacleSpec(**f))
+
+    spec = WorldSpec(
+        name=world, description=top.get("description", ""), paper=top.get("paper", ""),
+        cell_size=top["cell_size"], layout=layout, robot=robot, sensors=sensors,
+        timestep=timestep, wall_height=wall_height, events=tuple(events), targets=targets,
+        obstacles=tuple(obstacles))
+    _check_geometry(spec)
+    return spec
+
+
+def _list(world: str, field: str, value: Any) -> list:
+    if not isinstance(value, list):
+        raise _err(world, field, value, "must be an array of tables")
+    return value
+
+
+def _check_geometry(spec: WorldSpec) -> None:
+    """Points that must lie on the floor do."""
+    world = spec.name
+    for i, e in enumerate(spec.events):
+        for key in ("p0", "p1"):
+            p = getattr(e, key)
+            if not (0 <= p[0] <= spec.size[0] and 0 <= p[1] <= spec.size[1]):
+                raise _err(world, f"events[{i}].{key}", list(p), f"outside the world {spec.size}")
+    for i, o in enumerate(spec.obstacles):
+        for key in ("p0", "p1"):
+            p = getattr(o, key)
+            if spec.is_wall(*p):
+                raise _err(world, f"obstacles[{i}].{key}", list(p), "lies in a wall or outside the world")
+    x, y = spec.start_point
+    r = spec.robot.radius
+    for dx, dy in ((r, 0), (-r, 0), (0, r), (0, -r)):
+        if spec.is_wall(x + dx, y + dy):
+            raise _err(world, "layout", "S", f"the robot (radius {r}) at the start cell touches a wall")
+
+
+def load_world_file(path: str | Path) -> WorldSpec:
+    """Reads and validates a world TOML file."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise SpecError(f"world file {str(path)!r}: not found") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"world file {str(path)!r}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise SpecError(f"world file {str(path)!r}: cannot be read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"world file {str(path)!r}: not valid TOML ({exc})") from None
+    return parse_world(data, path.stem)

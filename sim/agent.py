@@ -1,0 +1,88 @@
+"""Everything in a control step except the physics, written once for both backends.
+
+A backend calls :func:`world_step` (targets, obstacles) with the pose at step t, sets
+the mocap bodies it returns, casts the rays, then calls :func:`agent_step` (readings,
+controller, labels), sets the base velocity it returns and steps the physics.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from . import controller, dynamics, kinematics, labels, readings
+from .params import WorldParams
+
+
+class AgentState(NamedTuple):
+    """The non-physics carry of a rollout."""
+    wander: object          # () OU steering state [deg]
+    wall_memory: object     # () int32 steps since the right wall was last seen
+    event_id: object        # () int32 last event started
+    event_timer: object     # () int32 steps its label still lasts
+    target_timer: object    # (nT,) int32 refractory countdown, 0 = target in place
+    obstacle_s: object      # (K,) position along the patrol segment
+    obstacle_dir: object    # (K,) +1 / -1
+    obstacle_visible: object  # (K,) bool
+    prev_xy: object         # (2,) position at the previous step (for event lines)
+
+
+class StepRecord(NamedTuple):
+    """What one control step records (full rate)."""
+    distance: object   # (17,)
+    colour: object     # (17,)
+    contact: object    # (17,)
+    steering: object   # () in [0, 1]
+    pose: object       # (3,) x, y, heading
+    location: object   # () int32
+    event: object      # () int32
+    obstacles: object  # (K, 3) x, y, visible
+    targets: object    # (nT,) 1 where the target is in place
+
+
+def initial_state(xp, p: WorldParams, xy) -> AgentState:
+    n_t, n_k = p.target_xy.shape[0], p.obstacle_p0.shape[0]
+    return AgentState(
+        wander=xp.zeros((), xp.float32), wall_memory=xp.zeros((), xp.int32), event_id=xp.zeros((), xp.int32),
+        event_timer=xp.zeros((), xp.int32), target_timer=xp.zeros((n_t,), xp.int32),
+        obstacle_s=xp.zeros((n_k,), xp.float32), obstacle_dir=xp.ones((n_k,), xp.float32),
+        obstacle_visible=xp.ones((n_k,), bool), prev_xy=xp.asarray(xy, xp.float32))
+
+
+def world_step(xp, p: WorldParams, a: AgentState, xy, blink_uniform):
+    """Updates targets and obstacles for the robot at ``xy``.
+
+    Returns:
+      (state, target_mocap (nT, 3), obstacle_mocap (K, 3)).
+    """
+    target_timer, target_mocap = dynamics.target_step(xp, p, xy, a.target_timer)
+    s, direction, visible, obstacle_mocap = dynamics.obstacle_step(
+        xp, p, xy, a.obstacle_s, a.obstacle_dir, a.obstacle_visible, blink_uniform)
+    a = a._replace(target_timer=target_timer, obstacle_s=s, obstacle_dir=direction,
+                   obstacle_visible=visible)
+    return a, target_mocap, obstacle_mocap
+
+
+def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState, pose,
+               ray_dist, ray_geom, touch, distance_noise, wander_noise, obstacle_mocap):
+    """Readings, control decision and labels of one step.
+
+    Returns:
+      (state, base_velocity (3,), wheel_speeds (2,), record).
+    """
+    xy, heading = pose[:2], pose[2]
+    r = readings.sense(xp, p, ray_dist, ray_geom, touch, distance_noise)
+    turn, wander, wall_memory = controller.steer(xp, p, c, r.distance, r.hit_class, a.wander,
+                                                 a.wall_memory, wander_noise)
+    wheels = kinematics.wheel_speeds(xp, p, turn)
+    qvel = kinematics.base_velocity(xp, p, heading, wheels)
+    event_id, event_timer, event = labels.event_step(xp, p, a.prev_xy, xy, a.event_id, a.event_timer)
+    record = StepRecord(
+        distance=r.distance, colour=r.colour, contact=r.contact,
+        steering=readings.steering_input(xp, p, turn), pose=pose,
+        location=labels.location_label(xp, p, xy), event=event,
+        obstacles=xp.concatenate([obstacle_mocap[:, :2], a.obstacle_visible[:, None]],
+                                 axis=-1),
+        targets=(a.target_timer == 0).astype(xp.uint8))
+    a = a._replace(wander=wander, wall_memory=wall_memory, event_id=event_id, event_timer=event_timer,
+                   prev_xy=xy)
+    return a, qvel, wheels, record
