@@ -67,3 +67,15 @@ def expand(compact: list[str], room: int = 3, wall: int = 1) -> list[str]:
             if grid[i, j] == FLOOR:
                 out[starts_y[i] + room // 2, starts_x[j] + room // 2] = LOCATION
     return ["".join(row) for row in out]
+
+
+def labmaze_layout(height: int, width: int, seed: int, max_rooms: int = 4) -> list[str]:
+    """A random maze with rooms and loops from labmaze (DeepMind's maze generator), in
+    this package's layout characters ('#' wall, '.' floor); one cell per labmaze cell.
+    Pass it to :func:`expand` to widen corridors, or use it as it is."""
+    import labmaze
+
+    maze = labmaze.RandomMaze(height=height, width=width, max_rooms=max_rooms, random_seed=seed,
+                              spawns_per_room=0, objects_per_room=0, simplify=True)
+    rows = str(maze.entity_layer).strip("\n").split("\n")
+    return ["".join(WALL if ch == "*" else FLOOR for ch in row) for row in rows]

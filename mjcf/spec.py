@@ -324,7 +324,7 @@ def _check_geometry(spec: WorldSpec) -> None:
     r = spec.robot.radius
     for dx, dy in ((r, 0), (-r, 0), (0, r), (0, -r)):
         if spec.is_wall(x + dx, y + dy):
-            raise _err(world, "layout", "S", f"the robot (radius {r}) at the start cell touches a wall")
+            raise _err(world, "robot.radius", r, f"the robot at its start ({x:.2f}, {y:.2f}) touches a wall")
 
 
 def load_world_file(path: str | Path) -> WorldSpec:

@@ -40,6 +40,33 @@ def _full_dtypes() -> dict:
             "targets": np.uint8}
 
 
+class RayCaster:
+    """Casts the 17 rays of the robot in one ``mj_multiRay`` call (buffers reused)."""
+
+    def __init__(self, world: SimWorld):
+        self.model, self.ids = world.model, world.ids
+        self.angles = np.radians(C.RAY_ANGLES_DEG)
+        self.geom = np.zeros(C.N_RAYS, np.int32)
+        self.dist = np.zeros(C.N_RAYS, np.float64)
+        self.vec = np.zeros((C.N_RAYS, 3), np.float64)
+        self.pnt = np.array([0.0, 0.0, world.spec.robot.radius])
+        self.cutoff = float(world.spec.robot.radius + world.spec.sensors.range)
+
+    def cast(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """(distance from the chassis centre, geom id) of each ray; -1 where nothing is hit.
+
+        Uses the current kinematics of ``data`` (call ``mj_kinematics`` after moving bodies).
+        """
+        x, y, heading = data.qpos[self.ids.qpos_adr]
+        direction = heading + self.angles
+        self.vec[:, 0] = np.cos(direction)
+        self.vec[:, 1] = np.sin(direction)
+        self.pnt[0], self.pnt[1] = x, y
+        mujoco.mj_multiRay(self.model, data, self.pnt, self.vec.reshape(-1), C.RAY_GEOMGROUP, 1,
+                           self.ids.robot_body, self.geom, self.dist, None, C.N_RAYS, self.cutoff)
+        return self.dist, self.geom
+
+
 def reset(world: SimWorld, data: mujoco.MjData) -> None:
     """Puts the robot at the world's start pose."""
     spec, ids = world.spec, world.ids
@@ -62,13 +89,7 @@ def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
     points = np.array(world.spec.location_points, np.float64).reshape(-1, 2)
     n_k = p.obstacle_p0.shape[0]
     factor = config.resample_factor
-    geomid = np.zeros(C.N_RAYS, np.int32)
-    dist = np.zeros(C.N_RAYS, np.float64)
-    vec = np.zeros((C.N_RAYS, 3), np.float64)
-    pnt = np.zeros(3, np.float64)
-    pnt[2] = world.spec.robot.radius
-    cutoff = float(p.radius + p.sensor_range)
-    angles = p.ray_angles
+    rays = RayCaster(world)
     qpos_adr, dof_adr = ids.qpos_adr, ids.dof_adr
     n_loc, n_ev = len(world.spec.location_points), len(world.spec.events)
     for index, start in enumerate(range(0, config.steps, config.chunk_steps)):
@@ -90,12 +111,7 @@ def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
             if n_k:
                 data.mocap_pos[ids.obstacle_mocap] = obstacle_mocap
             mujoco.mj_kinematics(m, data)
-            heading = data.qpos[qpos_adr[2]] + angles
-            vec[:, 0] = np.cos(heading)
-            vec[:, 1] = np.sin(heading)
-            pnt[:2] = data.qpos[qpos_adr[:2]]
-            mujoco.mj_multiRay(m, data, pnt, vec.reshape(-1), C.RAY_GEOMGROUP, 1, ids.robot_body,
-                               geomid, dist, None, C.N_RAYS, cutoff)
+            dist, geomid = rays.cast(data)
             touch = data.sensordata[ids.touch_adr]
             state, qvel, wheels, rec = A.agent_step(
                 np, p, c, state, pose, dist, geomid, touch, n_dist[i], n_wander[i],

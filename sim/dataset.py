@@ -1,0 +1,86 @@
+"""Reading rollout stores back: numpy arrays or an ``xarray.Dataset``."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from .store import ARRAYS, StoreError, read_marker
+
+
+@dataclasses.dataclass
+class Dataset:
+    """The committed part of one group (``resampled`` or ``full``) of a store."""
+    path: Path
+    group: str
+    attrs: dict
+    arrays: dict[str, np.ndarray]
+    complete: bool
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+    def __len__(self) -> int:
+        return len(self.arrays["pose"])
+
+    def to_xarray(self):
+        """The same data as an ``xarray.Dataset`` with named dimensions."""
+        import xarray as xr
+
+        data = {}
+        for name, values in self.arrays.items():
+            dims = ("time",) + ARRAYS[name][2]
+            data[name] = (dims, values)
+        return xr.Dataset(data, attrs={"rcnav": self.attrs})
+
+
+def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool = False) -> Dataset:
+    """Opens a store written by :class:`sim.store.StoreWriter`.
+
+    Args:
+      path: the store folder.
+      group: ``"resampled"`` or ``"full"``.
+      allow_partial: return the committed part of a store that is not complete
+        (otherwise an incomplete store is an error).
+
+    Raises:
+      StoreError: missing, not an rcnav store, incomplete, or a chunk fails its checksum.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise StoreError(f"store {str(path)!r}: not found")
+    marker = read_marker(path)
+    if not marker.get("complete") and not allow_partial:
+        raise StoreError(f"store {str(path)!r}: incomplete ({marker.get('committed_steps')} of "
+                         f"{marker.get('steps')} steps committed); finish or regenerate it")
+    try:
+        root = zarr.open_group(zarr.storage.LocalStore(path, read_only=True), mode="r")
+    except Exception as exc:  # zarr raises several types for a broken store
+        raise StoreError(f"store {str(path)!r}: cannot be opened as Zarr ({exc})") from None
+    attrs = dict(root.attrs.get("rcnav", {}))
+    if group not in ("resampled", "full"):
+        raise StoreError(f"group = {group!r}: must be 'resampled' or 'full'")
+    if group not in root:
+        raise StoreError(f"store {str(path)!r}: has no {group!r} group (full-rate data was not stored)")
+    factor = int(attrs.get("resample_factor", 1)) if group == "resampled" else 1
+    n = int(marker["committed_steps"]) // factor
+    arrays = {}
+    for name in ARRAYS:
+        key = f"{group}/{name}"
+        if key not in root:
+            continue
+        try:
+            arrays[name] = root[key][:n]
+        except Exception as exc:
+            raise StoreError(f"store {str(path)!r}: array {key} cannot be read ({type(exc).__name__}: "
+                             f"{exc}); the store is corrupt") from None
+    if "pose" not in arrays:
+        raise StoreError(f"store {str(path)!r}: group {group!r} has no 'pose' array")
+    if group == "full" and "inputs" not in arrays:
+        from .readings import reservoir_inputs
+        arrays = {"inputs": reservoir_inputs(np, arrays["distance"], arrays["colour"], arrays["steering"]),
+                  **arrays}
+    return Dataset(path, group, attrs, arrays, bool(marker.get("complete")))

@@ -1,0 +1,189 @@
+"""Zarr v3 dataset stores: one per rollout, written chunk by chunk, never read as valid when partial.
+
+Layout of a store ``NAME.zarr``::
+
+    zarr.json                 root group; attrs["rcnav"] = config, world, seed, backend, versions
+    resampled/<array>         one sample per ``resample_factor`` control steps
+    full/<array>              every control step (optional)
+    rcnav_commit.json         commit marker: steps committed, complete flag (atomic rename)
+    rcnav.lock                advisory lock held by the writer (fcntl.flock; empty)
+
+Every chunk is checksummed (zarr's crc32c codec, verified on read). The writer
+writes chunk k of every array, then rewrites the commit marker through a temporary
+file and ``os.replace``: a chunk counts only once the marker names it, so a write
+killed half way leaves a store whose committed part is intact. A second writer
+finds the lock taken and refuses.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+from zarr.codecs import Crc32cCodec, ZstdCodec
+
+MARKER = "rcnav_commit.json"
+LOCK = "rcnav.lock"
+SCHEMA_VERSION = 1
+
+# name: (dtype at full rate, dtype resampled, dimension names after "time")
+ARRAYS: dict[str, tuple[str, str, tuple[str, ...]]] = {
+    "inputs": ("", "float32", ("input",)),
+    "distance": ("float32", "float32", ("ray",)),
+    "colour": ("float32", "float32", ("ray",)),
+    "contact": ("uint8", "float32", ("ray",)),
+    "steering": ("float32", "float32", ()),
+    "pose": ("float32", "float32", ("pose_component",)),
+    "location": ("int16", "int16", ()),
+    "event": ("int8", "int8", ()),
+    "obstacles": ("float32", "float32", ("obstacle", "obstacle_state")),
+    "targets": ("uint8", "float32", ("target",)),
+}
+FILL = {"location": -1}
+
+
+class StoreError(RuntimeError):
+    """A dataset store that cannot be written or read; the message names the path."""
+
+
+class StoreExistsError(StoreError):
+    pass
+
+
+class StoreLockedError(StoreError):
+    pass
+
+
+def _write_json_atomic(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        json.dump(data, f, sort_keys=True, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_marker(path: str | Path) -> dict:
+    path = Path(path)
+    try:
+        return json.loads((path / MARKER).read_text())
+    except FileNotFoundError:
+        raise StoreError(f"store {str(path)!r}: no commit marker {MARKER} (not an rcnav store, "
+                         "or its writer died before the first chunk)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise StoreError(f"store {str(path)!r}: corrupt commit marker ({exc})") from None
+
+
+class StoreWriter:
+    """Writes one rollout store chunk by chunk.
+
+    Args:
+      path: the store folder.
+      steps: total control steps; chunk_steps: steps per chunk; factor: resampling factor.
+      shapes: trailing shape of each array (``ARRAYS`` keys but ``inputs``), e.g. ``{"ray": 17}``.
+      attrs: JSON-able metadata stored under ``attrs["rcnav"]``.
+      full_rate: also write the ``full/`` group.
+      overwrite: replace an existing store (otherwise refuse).
+    """
+
+    def __init__(self, path: str | Path, *, steps: int, chunk_steps: int, factor: int,
+                 dims: dict[str, int], attrs: dict[str, Any], full_rate: bool, overwrite: bool = False):
+        self.path = Path(path)
+        self.steps, self.chunk_steps, self.factor = steps, chunk_steps, factor
+        self.full_rate = full_rate
+        if self.path.exists():
+            if not overwrite:
+                state = "complete" if self._is_complete() else "incomplete"
+                raise StoreExistsError(f"output {str(self.path)!r}: exists ({state}); pass --overwrite "
+                                       "to replace it")
+            if not self.path.is_dir():
+                raise StoreExistsError(f"output {str(self.path)!r}: exists and is not a store folder")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp_lock = None
+        if self.path.exists():
+            self._lock()             # refuse to replace a store another process is writing
+            self._unlock()
+            shutil.rmtree(self.path)
+        self.path.mkdir()
+        self._lock()
+        root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="a", zarr_format=3)
+        root.attrs["rcnav"] = {**attrs, "schema_version": SCHEMA_VERSION, "steps": steps,
+                               "resample_factor": factor, "chunk_steps": chunk_steps,
+                               "full_rate": full_rate}
+        self.arrays: dict[tuple[str, str], zarr.Array] = {}
+        groups = [("resampled", steps // factor, chunk_steps // factor)]
+        if full_rate:
+            groups.append(("full", steps, chunk_steps))
+        for group_name, length, chunk in groups:
+            group = root.create_group(group_name)
+            for name, (full_dtype, res_dtype, extra) in ARRAYS.items():
+                dtype = res_dtype if group_name == "resampled" else full_dtype
+                if not dtype:
+                    continue
+                shape = (length,) + tuple(dims[d] for d in extra)
+                self.arrays[group_name, name] = group.create_array(
+                    name, shape=shape, chunks=(chunk,) + shape[1:], dtype=dtype,
+                    fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
+                    dimension_names=("time",) + extra)
+        self.committed = 0
+        _write_json_atomic(self.path / MARKER, self._marker(False))
+
+    def _is_complete(self) -> bool:
+        try:
+            return bool(read_marker(self.path).get("complete"))
+        except StoreError:
+            return False
+
+    def _lock(self) -> None:
+        self._lock_file = open(self.path / LOCK, "a+")
+        try:
+            fcntl.flock(self._lock_file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            self._lock_file.close()
+            if exc.errno in (errno.EAGAIN, errno.EACCES):
+                raise StoreLockedError(f"store {str(self.path)!r}: another process is writing it") from None
+            raise
+
+    def _unlock(self) -> None:
+        fcntl.flock(self._lock_file, fcntl.LOCK_UN)
+        self._lock_file.close()
+
+    def _marker(self, complete: bool) -> dict:
+        return {"committed_steps": self.committed, "steps": self.steps, "chunk_steps": self.chunk_steps,
+                "complete": complete, "schema_version": SCHEMA_VERSION}
+
+    def write_chunk(self, index: int, resampled: dict[str, np.ndarray], full: dict[str, np.ndarray] | None):
+        """Writes chunk ``index`` of every array, then commits it."""
+        start = index * self.chunk_steps
+        if start != self.committed:
+            raise StoreError(f"store {str(self.path)!r}: chunk {index} out of order "
+                             f"(committed {self.committed} steps)")
+        length = min(self.chunk_steps, self.steps - start)
+        for (group, name), array in self.arrays.items():
+            data = resampled[name] if group == "resampled" else full[name]
+            lo = start // self.factor if group == "resampled" else start
+            n = length // self.factor if group == "resampled" else length
+            if data.shape[0] != n:
+                raise StoreError(f"store {str(self.path)!r}: {group}/{name} chunk {index} has "
+                                 f"{data.shape[0]} rows, expected {n}")
+            array[lo:lo + n] = np.asarray(data, dtype=array.dtype)
+        self.committed = start + length
+        _write_json_atomic(self.path / MARKER, self._marker(False))
+
+    def finish(self) -> None:
+        if self.committed != self.steps:
+            raise StoreError(f"store {str(self.path)!r}: finished after {self.committed} of {self.steps} steps")
+        _write_json_atomic(self.path / MARKER, self._marker(True))
+        self._unlock()
+
+    def abort(self) -> None:
+        """Releases the lock, leaving the committed part as it is."""
+        if not self._lock_file.closed:
+            self._unlock()

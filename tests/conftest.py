@@ -1,0 +1,22 @@
+import os
+
+os.environ.setdefault("JAX_PLATFORMS", "cpu")
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.expanduser("~/.cache/rcnav-jax"))
+
+import pytest  # noqa: E402
+
+# jax_numpy_rank_promotion="raise" is not set globally: MJX itself relies on rank
+# promotion (mjx.forward fails under it). Tests of our own JAX code use
+# ``jax.numpy_rank_promotion("raise")`` locally.
+
+
+@pytest.fixture(scope="session")
+def worlds():
+    from sim.world import make_world
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = make_world(name)
+        return cache[name]
+    return get
