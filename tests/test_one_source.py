@@ -1,0 +1,59 @@
+"""The step functions are one source of truth: the same code runs on numpy (C backend)
+and under jax.jit (MJX backend) and agrees within float32 tolerance."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sim import agent as A
+from sim.controller import ControllerParams
+from sim.params import host_params
+from sim.resample import resample_records
+
+
+@pytest.mark.parametrize("name", ["corridor_blink", "maze64_moving"])
+def test_agent_step_numpy_equals_jax(worlds, name):
+    w = worlds(name)
+    hp, jp = host_params(w.params), jax.tree.map(jnp.asarray, w.params)
+    c = ControllerParams()
+    rng = np.random.default_rng(0)
+    k = w.params.obstacle_p0.shape[0]
+
+    @jax.jit
+    def jax_step(state, pose, dist, geom, touch, n_dist, n_wander, uniform):
+        state, target_mocap, obstacle_mocap = A.world_step(jnp, jp, state, pose[:2], uniform)
+        return A.agent_step(jnp, jp, c, state, pose, dist, geom, touch, n_dist, n_wander, obstacle_mocap)
+
+    state_np = A.initial_state(np, hp, np.array(w.spec.start_point))
+    state_jx = A.initial_state(jnp, jp, jnp.array(w.spec.start_point))
+    for _ in range(20):
+        x, y = w.spec.start_point
+        pose = np.array([x + rng.normal(0, 0.05), y + rng.normal(0, 0.05), rng.uniform(-3, 3)])
+        dist = rng.uniform(0.1, 2.0, 17)
+        geom = rng.integers(-1, w.model.ngeom, 17).astype(np.int32)
+        touch = rng.uniform(0, 1, 17) * (rng.random(17) < 0.2)
+        n_dist, n_wander, uniform = rng.normal(size=17), rng.normal(), rng.random(k)
+        s1, tm, om = A.world_step(np, hp, state_np, pose[:2], uniform)
+        s1, qv1, wh1, rec1 = A.agent_step(np, hp, c, s1, pose, dist, geom, touch, n_dist, n_wander, om)
+        s2, qv2, wh2, rec2 = jax_step(state_jx, *(jnp.asarray(v, jnp.float32 if np.asarray(v).dtype.kind == "f"
+                                                               else None)
+                                                   for v in (pose, dist, geom, touch, n_dist, n_wander, uniform)))
+        np.testing.assert_allclose(np.asarray(qv2), qv1, rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(wh2), wh1, rtol=1e-4, atol=1e-5)
+        for a, b in zip(rec1, rec2):
+            np.testing.assert_allclose(np.asarray(b, np.float64), np.asarray(a, np.float64), rtol=1e-4, atol=1e-5)
+        state_np, state_jx = s1, s2
+
+
+def test_resampling_numpy_equals_jax():
+    rng = np.random.default_rng(2)
+    full = {"distance": rng.random((400, 17)).astype(np.float32), "colour": rng.random((400, 17)).astype(np.float32),
+            "contact": (rng.random((400, 17)) < 0.1).astype(np.uint8), "steering": rng.random(400).astype(np.float32),
+            "pose": rng.random((400, 3)).astype(np.float32), "location": rng.integers(-1, 64, 400).astype(np.int16),
+            "event": rng.integers(0, 5, 400).astype(np.int8), "obstacles": rng.random((400, 2, 3)).astype(np.float32),
+            "targets": rng.integers(0, 2, (400, 2)).astype(np.uint8)}
+    a = resample_records(np, full, 100, 64, 4)
+    b = jax.jit(lambda f: resample_records(jnp, f, 100, 64, 4))(full)
+    for key in a:
+        np.testing.assert_allclose(np.asarray(b[key]), a[key], rtol=1e-5, atol=1e-6, err_msg=key)
