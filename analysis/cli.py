@@ -75,10 +75,22 @@ def cmd_generate(args) -> int:
         data["kidnap"] = [_kidnap(k) for k in args.kidnap]
     config = RolloutConfig.from_dict(data)
     out = Path(args.out)
-    if out.exists() and not args.overwrite:
-        raise UserError(f"--out {str(out)!r}: exists; pass --overwrite to replace it")
-    path = generate(config, out, overwrite=args.overwrite, progress=not args.quiet)
-    print(f"wrote {path}")
+    if args.batch == 1 and args.backend in ("c", "auto"):
+        if out.exists() and not args.overwrite:
+            raise UserError(f"--out {str(out)!r}: exists; pass --overwrite to replace it")
+        path = generate(config, out, overwrite=args.overwrite, progress=not args.quiet)
+        print(f"wrote {path}")
+        return 0
+    from sim.generate import generate_batch, store_name
+
+    if not args.overwrite:
+        for b in range(args.batch):
+            path = out / store_name(config.world, config.seed + b)
+            if path.exists():
+                raise UserError(f"--out {str(path)!r}: exists; pass --overwrite to replace it")
+    paths = generate_batch(config, out, args.batch, backend=args.backend, overwrite=args.overwrite,
+                           progress=not args.quiet)
+    print(f"wrote {len(paths)} stores under {out}/")
     return 0
 
 
@@ -135,7 +147,13 @@ def parser() -> argparse.ArgumentParser:
                    help="move the robot to a location point at a step (repeatable)")
     g.add_argument("--no-full-rate", action="store_true", help="store resampled data only")
     g.add_argument("--no-noise", action="store_true", help="no Gaussian noise on distances")
-    g.add_argument("--out", required=True, help="output store folder (NAME.zarr)")
+    g.add_argument("--backend", choices=("c", "mjx", "auto"), default="auto",
+                   help="c: C MuJoCo, one process per core; mjx: one vmapped batch (GPU); "
+                        "auto: mjx for batches >= 64 on a GPU, else c")
+    g.add_argument("--batch", type=_positive_int, default=1,
+                   help="rollouts with seeds SEED..SEED+B-1; with B > 1 (or --backend mjx) --out is a "
+                        "folder holding <world>_seed<S>.zarr")
+    g.add_argument("--out", required=True, help="output store (NAME.zarr), or folder for a batch")
     g.add_argument("--overwrite", action="store_true")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(run=cmd_generate)

@@ -48,6 +48,8 @@ class MjxRollout:
         self.n_obstacles = p.obstacle_p0.shape[0]
         self.keys = jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32))
         self.points = jnp.asarray(np.array(world.spec.location_points, np.float32).reshape(-1, 2))
+        # model and params are arguments, not constants baked into the program: compiling is
+        # faster and one compiled program serves every seed and config of a world and shape
         self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"))
 
     def initial_carry(self):
@@ -60,8 +62,8 @@ class MjxRollout:
         one = (data, agent)
         return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), one)
 
-    def _step(self, carry, inputs):
-        mjx, m, p, ids = self.mjx, self.model, self.params, self.world.ids
+    def _step(self, m, p, carry, inputs):
+        mjx, ids = self.mjx, self.world.ids
         data, state = carry
         t, n_dist, n_wander, n_blink, kidnap = inputs
         qpos = data.qpos
@@ -98,14 +100,14 @@ class MjxRollout:
                 kidnap[step - start] = location
         return kidnap
 
-    def _chunk(self, carry, keys, start, kidnap, length: int, full_rate: bool):
+    def _chunk(self, m, p, carry, keys, start, kidnap, length: int, full_rate: bool):
         factor = self.config.resample_factor
         world = self.world
 
         def one(carry_b, key):
             noise = block_noise(key, start // factor, length // factor, factor, self.n_obstacles)
             steps = start + jnp.arange(length)
-            carry_b, records = jax.lax.scan(self._step, carry_b,
+            carry_b, records = jax.lax.scan(partial(self._step, m, p), carry_b,
                                             (steps, noise.distance, noise.wander, noise.blink, kidnap))
             full = dict(zip(A.StepRecord._fields, records))
             resampled = resample_records(jnp, full, factor, len(world.spec.location_points),
@@ -124,8 +126,8 @@ def rollout_mjx(world: SimWorld, config: RolloutConfig, batch: int) -> Iterator[
     def launch(start):
         length = min(config.chunk_steps, config.steps - start)
         kidnap = jnp.asarray(runner._kidnap_schedule(start, length))
-        return runner.chunk_fn(carry, runner.keys, jnp.int32(start), kidnap, length=length,
-                               full_rate=config.full_rate)
+        return runner.chunk_fn(runner.model, runner.params, carry, runner.keys, jnp.int32(start),
+                               kidnap, length=length, full_rate=config.full_rate)
 
     pending = launch(starts[0])
     for index in range(len(starts)):

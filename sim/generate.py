@@ -34,6 +34,21 @@ def store_attrs(world: SimWorld, config: RolloutConfig, backend: str) -> dict:
             "n_locations": len(world.spec.location_points), "n_events": len(world.spec.events)}
 
 
+def _writer(world: SimWorld, config: RolloutConfig, out, backend: str, overwrite: bool) -> StoreWriter:
+    p = world.params
+    dims = {"input": 35, "ray": 17, "pose_component": 3, "obstacle": p.obstacle_p0.shape[0],
+            "obstacle_state": 3, "target": p.target_xy.shape[0]}
+    return StoreWriter(out, steps=config.steps, chunk_steps=config.chunk_steps,
+                       factor=config.resample_factor, dims=dims,
+                       attrs=store_attrs(world, config, backend), full_rate=config.full_rate,
+                       overwrite=overwrite)
+
+
+def store_name(world: str, seed: int) -> str:
+    """File name of batch element with this seed under the output folder."""
+    return f"{Path(world).stem}_seed{seed}.zarr"
+
+
 def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
              progress: bool = True, world: SimWorld | None = None) -> Path:
     """Runs one rollout with the C backend and writes it to the store ``out``.
@@ -43,13 +58,7 @@ def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
     """
     world = world or make_world(config.world, config.resample_factor)
     config.validate(len(world.spec.location_points))
-    p = world.params
-    dims = {"input": 35, "ray": 17, "pose_component": 3, "obstacle": p.obstacle_p0.shape[0], "obstacle_state": 3,
-            "target": p.target_xy.shape[0]}
-    writer = StoreWriter(out, steps=config.steps, chunk_steps=config.chunk_steps,
-                         factor=config.resample_factor, dims=dims,
-                         attrs=store_attrs(world, config, "c"), full_rate=config.full_rate,
-                         overwrite=overwrite)
+    writer = _writer(world, config, out, "c", overwrite)
     try:
         with tqdm(total=config.steps, unit="step", unit_scale=True, disable=not progress,
                   desc=f"{world.spec.name} seed {config.seed}") as bar:
@@ -61,3 +70,69 @@ def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
         writer.abort()
         raise
     return Path(out)
+
+
+def _generate_one(args) -> str:
+    config, out, overwrite = args
+    return str(generate(config, out, overwrite=overwrite, progress=False))
+
+
+def default_backend(batch: int) -> str:
+    """``mjx`` for large batches on a GPU, ``c`` (processes over the cores) otherwise."""
+    import jax
+
+    return "mjx" if batch >= 64 and jax.default_backend() == "gpu" else "c"
+
+
+def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, backend: str = "auto",
+                   overwrite: bool = False, progress: bool = True) -> list[Path]:
+    """Generates ``batch`` rollouts, seeds ``config.seed .. config.seed + batch - 1``, one store
+    each: ``out_dir/<world>_seed<seed>.zarr``.
+
+    Args:
+      backend: ``c`` (one process per core), ``mjx`` (one vmapped batch), or ``auto``.
+    """
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    if backend == "auto":
+        backend = default_backend(batch)
+    if backend not in ("c", "mjx"):
+        raise ValueError(f"backend = {backend!r}: must be 'c', 'mjx' or 'auto'")
+    world = make_world(config.world, config.resample_factor)
+    config.validate(len(world.spec.location_points))
+    out_dir = Path(out_dir)
+    seeds = [config.seed + b for b in range(batch)]
+    paths = [out_dir / store_name(config.world, s) for s in seeds]
+    configs = [dataclasses.replace(config, seed=s) for s in seeds]
+    if backend == "c":
+        if batch == 1:
+            return [generate(configs[0], paths[0], overwrite=overwrite, progress=progress, world=world)]
+        workers = min(batch, os.cpu_count() or 1)
+        # spawn, not fork: forking a process in which JAX runs threads can deadlock the children
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
+                tqdm(total=batch, unit="rollout", disable=not progress, desc=f"{world.spec.name} c") as bar:
+            for _ in pool.map(_generate_one, [(c, p, overwrite) for c, p in zip(configs, paths)]):
+                bar.update(1)
+        return paths
+    from .backend_mjx import rollout_mjx
+
+    writers = []
+    try:
+        for c, p in zip(configs, paths):
+            writers.append(_writer(world, c, p, "mjx", overwrite))
+        with tqdm(total=config.steps * batch, unit="step", unit_scale=True, disable=not progress,
+                  desc=f"{world.spec.name} mjx x{batch}") as bar:
+            for chunk in rollout_mjx(world, config, batch):
+                for b, writer in enumerate(writers):
+                    writer.write_chunk(chunk.index, {k: v[b] for k, v in chunk.resampled.items()},
+                                       {k: v[b] for k, v in chunk.full.items()} if chunk.full else None)
+                bar.update(chunk.resampled["pose"].shape[1] * config.resample_factor * batch)
+        for writer in writers:
+            writer.finish()
+    except BaseException:
+        for writer in writers:
+            writer.abort()
+        raise
+    return paths

@@ -1,0 +1,64 @@
+"""MJX against C MuJoCo on the same trajectory.
+
+Closed loop, noise off, from the same start: the two backends run the same step
+functions, so poses and all 51 readings agree until float32 rounding makes the
+trajectories part. Over the first 500 steps (batch element 0 = seed 0) we require
+poses within 1 mm, distances within 1e-3 and colour and contact readings equal on
+at least 99.5 % of rays; the measured error is far smaller (about 1e-5 m here).
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+import mjcf
+from sim.backend_c import rollout_c
+from sim.backend_mjx import rollout_mjx
+from sim.config import RolloutConfig
+from sim.dataset import open_dataset
+from sim.generate import generate_batch, store_name
+
+STEPS = 500
+
+
+# Each world costs about 2 minutes of MJX compilation on this 2-core CPU: the default run
+# covers the two worlds with mocap bodies (blinking obstacle, patrols); RCNAV_ALL_WORLDS=1
+# runs all five.
+WORLDS = mjcf.world_names() if os.environ.get("RCNAV_ALL_WORLDS") else ["corridor_blink", "maze64_moving"]
+
+
+@pytest.mark.parametrize("name", WORLDS)
+def test_closed_loop_agreement(worlds, name):
+    w = worlds(name)
+    cfg = RolloutConfig(world=name, steps=STEPS, chunk_steps=STEPS, noise=False)
+    mjx_full = next(rollout_mjx(w, cfg, batch=2)).full
+    c_full = next(rollout_c(w, cfg)).full
+    pose_err = np.abs(mjx_full["pose"][0] - c_full["pose"]).max()
+    assert pose_err < 1e-3, pose_err
+    assert np.abs(mjx_full["distance"][0] - c_full["distance"]).max() < 1e-3
+    assert (mjx_full["colour"][0] == c_full["colour"]).mean() > 0.995
+    assert (mjx_full["contact"][0] == c_full["contact"]).mean() > 0.995
+    assert np.array_equal(mjx_full["location"][0], c_full["location"])
+    assert np.array_equal(mjx_full["event"][0], c_full["event"])
+    # element 1 runs seed 1: another wander noise, another trajectory
+    assert np.abs(mjx_full["pose"][1] - mjx_full["pose"][0]).max() > 1e-3
+
+
+def test_batch_stores_match_c(tmp_path, worlds):
+    # Closed loop, float32 (MJX) and float64 (C) runs part at the first near-tie of a
+    # discrete choice, sooner for some seeds than others (seed 5 of maze64_moving within
+    # 100 steps, seen here). Seed 0 stays together for these 500 steps (as in the test
+    # above), so element 0 is compared sample by sample; element 1 by its metadata.
+    cfg = RolloutConfig(world="maze64_moving", steps=STEPS, chunk_steps=STEPS, seed=0, noise=False)
+    paths = generate_batch(cfg, tmp_path, 2, backend="mjx", progress=False)
+    assert [p.name for p in paths] == [store_name("maze64_moving", 0), store_name("maze64_moving", 1)]
+    c_paths = generate_batch(cfg, tmp_path / "c", 2, backend="c", progress=False)
+    for k, (a, b) in enumerate(zip(paths, c_paths)):
+        da, db = open_dataset(a), open_dataset(b)
+        assert da.attrs["backend"] == "mjx" and db.attrs["backend"] == "c"
+        assert da.attrs["seed"] == db.attrs["seed"] == k
+        assert da["inputs"].shape == db["inputs"].shape == (STEPS // 100, 35)
+    da, db = open_dataset(paths[0]), open_dataset(c_paths[0])
+    assert np.abs(da["inputs"] - db["inputs"]).max() < 1e-3
+    assert np.array_equal(da["location"], db["location"])
