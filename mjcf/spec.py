@@ -181,7 +181,7 @@ def _typed(world: str, field: str, value: Any, kind: Any) -> Any:
 
 def _positive(world: str, field: str, value: float, upper: float | None = None) -> None:
     if not value > 0 or (upper is not None and value > upper):
-        bound = f"must be > 0" + (f" and <= {upper}" if upper is not None else "")
+        bound = "must be > 0" + (f" and <= {upper}" if upper is not None else "")
         raise _err(world, field, value, bound)
 
 

@@ -40,7 +40,7 @@ class MjxRollout:
     def __init__(self, world: SimWorld, config: RolloutConfig, batch: int):
         self.mjx = mjx = load_mjx()
         self.world, self.config, self.batch = world, config, batch
-        ids, p = world.ids, world.params
+        p = world.params
         if not config.noise:
             p = p._replace(noise_sigma=np.float32(0.0))
         self.params = jax.tree.map(jnp.asarray, p)
