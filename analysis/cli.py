@@ -76,18 +76,11 @@ def cmd_generate(args) -> int:
     config = RolloutConfig.from_dict(data)
     out = Path(args.out)
     if args.batch == 1 and args.backend in ("c", "auto"):
-        if out.exists() and not args.overwrite:
-            raise UserError(f"--out {str(out)!r}: exists; pass --overwrite to replace it")
         path = generate(config, out, overwrite=args.overwrite, progress=not args.quiet)
         print(f"wrote {path}")
         return 0
-    from sim.generate import generate_batch, store_name
+    from sim.generate import generate_batch
 
-    if not args.overwrite:
-        for b in range(args.batch):
-            path = out / store_name(config.world, config.seed + b)
-            if path.exists():
-                raise UserError(f"--out {str(path)!r}: exists; pass --overwrite to replace it")
     paths = generate_batch(config, out, args.batch, backend=args.backend, overwrite=args.overwrite,
                            progress=not args.quiet)
     print(f"wrote {len(paths)} stores under {out}/")

@@ -31,6 +31,7 @@ CENTRE_SITE = "centre"
 JOINTS = ("slide_x", "slide_y", "yaw")
 WHEELS = ("wheel_left", "wheel_right")
 HIDDEN_Z = -10.0   # where hidden mocap bodies (blinking obstacle, captured target) wait
+OBSTACLE_HALF_HEIGHT = 0.1   # obstacle boxes stand on the floor, centre at this height
 
 
 def ray_site(i: int) -> str:

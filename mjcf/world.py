@@ -54,7 +54,7 @@ def build_mjcf(spec: WorldSpec) -> mjcf.RootElement:
         body.add("geom", type="box", size=(h, h, h), rgba=C.RGBA[C.CLASS_TARGET],
                  group=C.GROUP_TARGET, contype=0, conaffinity=0)
     for i, o in enumerate(spec.obstacles):
-        z = 0.1
+        z = C.OBSTACLE_HALF_HEIGHT
         body = root.worldbody.add("body", name=C.obstacle_body(i), mocap=True, pos=(*o.p0, z))
         body.add("geom", type="box", size=(*o.half_size, z), rgba=C.RGBA[C.CLASS_OBSTACLE],
                  group=C.GROUP_OBSTACLE, contype=C.WORLD_CONTYPE, conaffinity=C.WORLD_CONAFFINITY)

@@ -20,6 +20,7 @@ from . import agent as A
 from .config import RolloutConfig
 from .noise import block_noise, rollout_key
 from .resample import resample_records
+from .store import ARRAYS
 from .params import host_params
 from .world import SimWorld
 
@@ -32,12 +33,6 @@ class Chunk(NamedTuple):
 
 class PhysicsError(RuntimeError):
     """The physics state became non-finite or left the world."""
-
-
-def _full_dtypes() -> dict:
-    return {"distance": np.float32, "colour": np.float32, "contact": np.uint8, "steering": np.float32,
-            "pose": np.float32, "location": np.int16, "event": np.int8, "obstacles": np.float32,
-            "targets": np.uint8}
 
 
 class RayCaster:
@@ -68,10 +63,8 @@ class RayCaster:
 
 
 def reset(world: SimWorld, data: mujoco.MjData) -> None:
-    """Puts the robot at the world's start pose."""
-    spec, ids = world.spec, world.ids
-    mujoco.mj_resetData(world.model, data)
-    data.qpos[ids.qpos_adr] = (*spec.start_point, np.radians(spec.robot.start_heading_deg))
+    """Puts the robot at the world's start pose (the model's keyframe ``start``)."""
+    mujoco.mj_resetDataKeyframe(world.model, data, 0)
     mujoco.mj_forward(world.model, data)
 
 
@@ -92,13 +85,13 @@ def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
     rays = RayCaster(world)
     qpos_adr, dof_adr = ids.qpos_adr, ids.dof_adr
     n_loc, n_ev = len(world.spec.location_points), len(world.spec.events)
+    record_shapes = dict(zip(A.StepRecord._fields, [(C.N_RAYS,), (C.N_RAYS,), (C.N_RAYS,), (), (3,), (),
+                                                    (), (n_k, 3), (p.target_xy.shape[0],)]))
     for index, start in enumerate(range(0, config.steps, config.chunk_steps)):
         length = min(config.chunk_steps, config.steps - start)
         noise = block_noise(key, start // factor, length // factor, factor, n_k)
         n_dist, n_wander, n_blink = (np.asarray(x, np.float64) for x in noise)
-        full = {k: np.zeros((length,) + shape, dt) for (k, dt), shape in zip(
-            _full_dtypes().items(),
-            [(C.N_RAYS,), (C.N_RAYS,), (C.N_RAYS,), (), (3,), (), (), (n_k, 3), (p.target_xy.shape[0],)])}
+        full = {k: np.zeros((length,) + shape, ARRAYS[k][0]) for k, shape in record_shapes.items()}
         for i in range(length):
             t = start + i
             if t in kidnap:

@@ -53,19 +53,18 @@ class MjxRollout:
         self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"))
 
     def initial_carry(self):
-        mjx, spec, ids = self.mjx, self.world.spec, self.world.ids
+        mjx, ids = self.mjx, self.world.ids
         data = mjx.make_data(self.model)
-        qpos = data.qpos.at[ids.qpos_adr].set(jnp.array(
-            [*spec.start_point, np.radians(spec.robot.start_heading_deg)], jnp.float32))
+        qpos = jnp.asarray(self.world.model.key_qpos[0], jnp.float32)   # keyframe "start"
         data = mjx.forward(self.model, data.replace(qpos=qpos))
-        agent = A.initial_state(jnp, self.params, jnp.asarray(spec.start_point, jnp.float32))
+        agent = A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
         one = (data, agent)
         return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), one)
 
     def _step(self, m, p, carry, inputs):
         mjx, ids = self.mjx, self.world.ids
         data, state = carry
-        t, n_dist, n_wander, n_blink, kidnap = inputs
+        n_dist, n_wander, n_blink, kidnap = inputs
         qpos = data.qpos
         if self.points.shape[0]:
             moved = kidnap >= 0
@@ -106,9 +105,8 @@ class MjxRollout:
 
         def one(carry_b, key):
             noise = block_noise(key, start // factor, length // factor, factor, self.n_obstacles)
-            steps = start + jnp.arange(length)
             carry_b, records = jax.lax.scan(partial(self._step, m, p), carry_b,
-                                            (steps, noise.distance, noise.wander, noise.blink, kidnap))
+                                            (noise.distance, noise.wander, noise.blink, kidnap))
             full = dict(zip(A.StepRecord._fields, records))
             resampled = resample_records(jnp, full, factor, len(world.spec.location_points),
                                          len(world.spec.events))

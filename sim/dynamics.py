@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mjcf.constants import HIDDEN_Z
+from mjcf.constants import HIDDEN_Z, OBSTACLE_HALF_HEIGHT
 
 from .params import WorldParams
 from .xputil import clip
@@ -27,7 +27,7 @@ def target_step(xp, p: WorldParams, xy, timer):
     dist = xp.sqrt(((p.target_xy - xy) ** 2).sum(axis=-1))
     captured = (timer == 0) & (dist < p.capture_radius)
     timer = xp.where(captured, p.refractory_steps, xp.maximum(timer - 1, 0)).astype(xp.int32)
-    z = xp.where(timer == 0, 0.08, HIDDEN_Z)
+    z = xp.where(timer == 0, p.target_half, HIDDEN_Z)     # a target box stands on the floor
     return timer, xp.concatenate([p.target_xy, z[:, None]], axis=-1)
 
 
@@ -61,5 +61,5 @@ def obstacle_step(xp, p: WorldParams, xy, s, direction, visible, uniform):
     toggled = xp.where(uniform < p.obstacle_toggle, ~visible, visible)
     visible = xp.where(p.obstacle_blink, toggled & (visible | ~near), True)
     centre = p.obstacle_p0 + s[:, None] * seg
-    z = xp.where(visible, 0.1, HIDDEN_Z)
+    z = xp.where(visible, OBSTACLE_HALF_HEIGHT, HIDDEN_Z)
     return s, direction, visible, xp.concatenate([centre, z[:, None]], axis=-1)

@@ -11,7 +11,7 @@ from tqdm import tqdm
 
 from .backend_c import rollout_c
 from .config import RolloutConfig
-from .store import StoreWriter
+from .store import StoreExistsError, StoreWriter
 from .world import SimWorld, make_world
 
 VERSIONED = ("rcnav", "mujoco", "mujoco-mjx", "jax", "numpy", "zarr", "dm-control")
@@ -106,6 +106,10 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     seeds = [config.seed + b for b in range(batch)]
     paths = [out_dir / store_name(config.world, s) for s in seeds]
     configs = [dataclasses.replace(config, seed=s) for s in seeds]
+    if not overwrite:     # refuse before anything runs, not after some stores are written
+        for path in paths:
+            if path.exists():
+                raise StoreExistsError(f"output {str(path)!r}: exists; pass --overwrite to replace it")
     if backend == "c":
         if batch == 1:
             return [generate(configs[0], paths[0], overwrite=overwrite, progress=progress, world=world)]

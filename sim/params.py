@@ -36,6 +36,7 @@ class WorldParams(NamedTuple):
     event_normal: np.ndarray    # (E, 2) unit normal of each line, along its crossing direction
     event_steps: np.ndarray     # (E,) int32 label duration in control steps
     target_xy: np.ndarray       # (nT, 2)
+    target_half: np.ndarray     # () half size of the target boxes [m]
     capture_radius: np.ndarray  # ()
     refractory_steps: np.ndarray  # () int32
     obstacle_blink: np.ndarray  # (K,) bool: blink (True) or patrol (False)
@@ -87,7 +88,7 @@ def world_params(spec: WorldSpec, ids: ModelIds, resample_factor: int) -> WorldP
         event_p0=p0, event_p1=p1, event_normal=normal.astype(f),
         event_steps=np.array([e.duration * resample_factor for e in spec.events], np.int32),
         target_xy=np.array(spec.target_points, f).reshape(-1, 2),
-        capture_radius=f(spec.targets.capture_radius),
+        target_half=f(spec.targets.half_size), capture_radius=f(spec.targets.capture_radius),
         refractory_steps=np.int32(spec.targets.refractory_steps),
         obstacle_blink=np.array([o.kind == "blink" for o in obs], bool),
         obstacle_p0=np.array([o.p0 for o in obs], f).reshape(-1, 2),

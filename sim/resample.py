@@ -8,6 +8,8 @@ on a tie).
 
 from __future__ import annotations
 
+from .readings import reservoir_inputs
+
 
 def block_mean(xp, x, factor: int):
     """(T, ...) -> (T // factor, ...) means over consecutive blocks."""
@@ -34,8 +36,6 @@ def resample_records(xp, full: dict, factor: int, n_locations: int, n_events: in
     Returns:
       The resampled arrays, ``inputs`` (T, 35) first.
     """
-    from .readings import reservoir_inputs
-
     distance = block_mean(xp, full["distance"], factor)
     colour = block_mean(xp, full["colour"], factor)
     steering = block_mean(xp, full["steering"], factor)

@@ -106,7 +106,6 @@ class StoreWriter:
             if not self.path.is_dir():
                 raise StoreExistsError(f"output {str(self.path)!r}: exists and is not a store folder")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp_lock = None
         if self.path.exists():
             self._lock()             # refuse to replace a store another process is writing
             self._unlock()
