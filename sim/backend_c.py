@@ -29,6 +29,28 @@ class Chunk(NamedTuple):
     index: int
     full: dict        # full-rate arrays of this chunk
     resampled: dict   # resampled arrays of this chunk
+    carry: dict       # everything needed to continue after this chunk (see ``restore``)
+
+
+STATE_SIG = mujoco.mjtState.mjSTATE_INTEGRATION   # qpos, qvel, act, ctrl, mocap, warmstart, ...
+
+
+def save_carry(model: mujoco.MjModel, data: mujoco.MjData, state: A.AgentState) -> dict:
+    """The rollout's carry as named arrays: the physics integration state, the sensor
+    values of the last step (the touch readings of the next) and the agent state. The
+    noise needs no carry: it is a function of the seed and the block index."""
+    physics = np.zeros(mujoco.mj_stateSize(model, STATE_SIG))
+    mujoco.mj_getState(model, data, physics, STATE_SIG)
+    out = {"physics": physics, "sensordata": data.sensordata.copy()}
+    out.update({f"agent_{k}": np.asarray(v) for k, v in state._asdict().items()})
+    return out
+
+
+def restore_carry(model: mujoco.MjModel, data: mujoco.MjData, carry: dict) -> A.AgentState:
+    mujoco.mj_setState(model, data, carry["physics"], STATE_SIG)
+    data.sensordata[:] = carry["sensordata"]
+    fields = {k: carry[f"agent_{k}"] for k in A.AgentState._fields}
+    return A.AgentState(**{k: (v if v.ndim else v[()]) for k, v in fields.items()})
 
 
 class PhysicsError(RuntimeError):
@@ -68,8 +90,14 @@ def reset(world: SimWorld, data: mujoco.MjData) -> None:
     mujoco.mj_forward(world.model, data)
 
 
-def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
-    """Runs one rollout and yields it chunk by chunk (``config.chunk_steps`` steps each)."""
+def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
+              carry: dict | None = None) -> Iterator[Chunk]:
+    """Runs one rollout and yields it chunk by chunk (``config.chunk_steps`` steps each).
+
+    Args:
+      start_chunk, carry: continue a rollout after chunk ``start_chunk - 1``, from the carry
+        saved with it (``Chunk.carry``); the result is bit-identical to an unbroken run.
+    """
     m, ids, p = world.model, world.ids, host_params(world.params)
     if not config.noise:
         p = p._replace(noise_sigma=0.0)
@@ -78,6 +106,8 @@ def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
     reset(world, data)
     key = rollout_key(config.seed)
     state = A.initial_state(np, p, data.qpos[ids.qpos_adr[:2]])
+    if carry is not None:
+        state = restore_carry(m, data, carry)
     kidnap = {step: loc for step, loc in config.kidnap}
     points = np.array(world.spec.location_points, np.float64).reshape(-1, 2)
     n_k = p.obstacle_p0.shape[0]
@@ -88,6 +118,8 @@ def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
     record_shapes = dict(zip(A.StepRecord._fields, [(C.N_RAYS,), (C.N_RAYS,), (C.N_RAYS,), (), (3,), (),
                                                     (), (n_k, 3), (p.target_xy.shape[0],)]))
     for index, start in enumerate(range(0, config.steps, config.chunk_steps)):
+        if index < start_chunk:
+            continue
         length = min(config.chunk_steps, config.steps - start)
         noise = block_noise(key, start // factor, length // factor, factor, n_k)
         n_dist, n_wander, n_blink = (np.asarray(x, np.float64) for x in noise)
@@ -117,4 +149,4 @@ def rollout_c(world: SimWorld, config: RolloutConfig) -> Iterator[Chunk]:
         if not np.all(np.isfinite(data.qpos)):
             raise PhysicsError(f"non-finite physics state in chunk {index} (steps {start}..{start + length})")
         resampled = resample_records(np, full, factor, n_loc, n_ev)
-        yield Chunk(index, full, resampled)
+        yield Chunk(index, full, resampled, save_carry(m, data, state))

@@ -53,17 +53,22 @@ def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
              progress: bool = True, world: SimWorld | None = None) -> Path:
     """Runs one rollout with the C backend and writes it to the store ``out``.
 
+    An incomplete store at ``out`` written by the same command is resumed from its last
+    committed chunk; a complete one is refused unless ``overwrite``.
+
     Returns:
       The store path.
     """
     world = world or make_world(config.world, config.resample_factor)
     config.validate(len(world.spec.location_points))
     writer = _writer(world, config, out, "c", overwrite)
+    start_chunk = writer.committed // config.chunk_steps     # > 0 when resuming
     try:
-        with tqdm(total=config.steps, unit="step", unit_scale=True, disable=not progress,
-                  desc=f"{world.spec.name} seed {config.seed}") as bar:
-            for chunk in rollout_c(world, config):
-                writer.write_chunk(chunk.index, chunk.resampled, chunk.full if config.full_rate else None)
+        with tqdm(total=config.steps, initial=writer.committed, unit="step", unit_scale=True,
+                  disable=not progress, desc=f"{world.spec.name} seed {config.seed}") as bar:
+            for chunk in rollout_c(world, config, start_chunk, writer.carry):
+                writer.write_chunk(chunk.index, chunk.resampled, chunk.full if config.full_rate else None,
+                                   chunk.carry)
                 bar.update(chunk.full["pose"].shape[0])
         writer.finish()
     except BaseException:

@@ -6,6 +6,7 @@ Layout of a store ``NAME.zarr``::
     resampled/<array>         one sample per ``resample_factor`` control steps
     full/<array>              every control step (optional)
     rcnav_commit.json         commit marker: steps committed, complete flag (atomic rename)
+    rcnav_carry_<chunk>.npz   the rollout's carry after a committed chunk (while writing only)
     rcnav.lock                advisory lock held by the writer (fcntl.flock; empty)
 
 Every chunk is checksummed (zarr's crc32c codec, verified on read). The writer
@@ -13,6 +14,12 @@ writes chunk k of every array, then rewrites the commit marker through a tempora
 file and ``os.replace``: a chunk counts only once the marker names it, so a write
 killed half way leaves a store whose committed part is intact. A second writer
 finds the lock taken and refuses.
+
+Resuming: with each commit the writer saves the rollout's carry (physics state,
+keys, controller and obstacle state) next to the marker. Opening an incomplete store
+with the same metadata (the same command) resumes it from the last committed chunk;
+the carry files are removed when the store is finished, so a resumed store ends
+byte-identical to an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 
 MARKER = "rcnav_commit.json"
+CARRY = "rcnav_carry_{:06d}.npz"
 LOCK = "rcnav.lock"
 SCHEMA_VERSION = 1
 
@@ -98,13 +106,18 @@ class StoreWriter:
         self.path = Path(path)
         self.steps, self.chunk_steps, self.factor = steps, chunk_steps, factor
         self.full_rate = full_rate
+        self.carry: dict[str, np.ndarray] | None = None   # set when resuming
+        meta = {**attrs, "schema_version": SCHEMA_VERSION, "steps": steps, "resample_factor": factor,
+                "chunk_steps": chunk_steps, "full_rate": full_rate}
         if self.path.exists():
-            if not overwrite:
-                state = "complete" if self._is_complete() else "incomplete"
-                raise StoreExistsError(f"output {str(self.path)!r}: exists ({state}); pass --overwrite "
-                                       "to replace it")
             if not self.path.is_dir():
                 raise StoreExistsError(f"output {str(self.path)!r}: exists and is not a store folder")
+            if not overwrite:
+                if self._is_complete():
+                    raise StoreExistsError(f"output {str(self.path)!r}: exists (complete); pass "
+                                           "--overwrite to replace it")
+                self._resume(meta)
+                return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.path.exists():
             self._lock()             # refuse to replace a store another process is writing
@@ -113,9 +126,7 @@ class StoreWriter:
         self.path.mkdir()
         self._lock()
         root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="a", zarr_format=3)
-        root.attrs["rcnav"] = {**attrs, "schema_version": SCHEMA_VERSION, "steps": steps,
-                               "resample_factor": factor, "chunk_steps": chunk_steps,
-                               "full_rate": full_rate}
+        root.attrs["rcnav"] = meta
         self.arrays: dict[tuple[str, str], zarr.Array] = {}
         groups = [("resampled", steps // factor, chunk_steps // factor)]
         if full_rate:
@@ -133,6 +144,37 @@ class StoreWriter:
                     dimension_names=("time",) + extra)
         self.committed = 0
         _write_json_atomic(self.path / MARKER, self._marker(False))
+
+    def _resume(self, meta: dict) -> None:
+        """Re-opens an incomplete store written by the same command, at its last commit."""
+        def refuse(why: str) -> StoreExistsError:
+            return StoreExistsError(f"output {str(self.path)!r}: exists (incomplete) but {why}; pass "
+                                    "--overwrite to replace it")
+        try:
+            marker = read_marker(self.path)
+        except StoreError as exc:
+            raise refuse(f"cannot be resumed ({exc})") from None
+        self._lock()
+        try:
+            root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
+            stored = json.loads(json.dumps(dict(root.attrs).get("rcnav", {})))
+            wanted = json.loads(json.dumps(meta))
+            if stored != wanted:
+                diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
+                raise refuse(f"was written by another command or version (differs in: {', '.join(diff)})")
+            self.committed = int(marker["committed_steps"])
+            if self.committed:
+                name = marker.get("carry")
+                try:
+                    with np.load(self.path / name) as f:
+                        self.carry = {k: f[k] for k in f.files}
+                except (TypeError, OSError, ValueError) as exc:
+                    raise refuse(f"its carry file {name!r} cannot be read ({exc})") from None
+            self.arrays = {(g, n): root[f"{g}/{n}"] for g in ("resampled", "full") if g in root
+                           for n in ARRAYS if f"{g}/{n}" in root}
+        except BaseException:
+            self._unlock()
+            raise
 
     def _is_complete(self) -> bool:
         try:
@@ -154,12 +196,19 @@ class StoreWriter:
         fcntl.flock(self._lock_file, fcntl.LOCK_UN)
         self._lock_file.close()
 
-    def _marker(self, complete: bool) -> dict:
-        return {"committed_steps": self.committed, "steps": self.steps, "chunk_steps": self.chunk_steps,
-                "complete": complete, "schema_version": SCHEMA_VERSION}
+    def _marker(self, complete: bool, carry: str | None = None) -> dict:
+        out = {"committed_steps": self.committed, "steps": self.steps, "chunk_steps": self.chunk_steps,
+               "complete": complete, "schema_version": SCHEMA_VERSION}
+        if carry:
+            out["carry"] = carry
+        return out
 
-    def write_chunk(self, index: int, resampled: dict[str, np.ndarray], full: dict[str, np.ndarray] | None):
-        """Writes chunk ``index`` of every array, then commits it."""
+    def _carry_files(self) -> list[Path]:
+        return sorted(self.path.glob("rcnav_carry_*.npz"))
+
+    def write_chunk(self, index: int, resampled: dict[str, np.ndarray], full: dict[str, np.ndarray] | None,
+                    carry: dict[str, np.ndarray] | None = None):
+        """Writes chunk ``index`` of every array, saves the carry after it, then commits both."""
         start = index * self.chunk_steps
         if start != self.committed:
             raise StoreError(f"store {str(self.path)!r}: chunk {index} out of order "
@@ -173,13 +222,36 @@ class StoreWriter:
                 raise StoreError(f"store {str(self.path)!r}: {group}/{name} chunk {index} has "
                                  f"{data.shape[0]} rows, expected {n}")
             array[lo:lo + n] = np.asarray(data, dtype=array.dtype)
+        name = None
+        if carry is not None:
+            name = CARRY.format(index)
+            tmp = self.path / (name + ".tmp")
+            with open(tmp, "wb") as f:
+                np.savez(f, **carry)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path / name)
         self.committed = start + length
-        _write_json_atomic(self.path / MARKER, self._marker(False))
+        _write_json_atomic(self.path / MARKER, self._marker(False, name))
+        for old in self._carry_files()[:-2]:     # the last two: a batch may rewind one chunk
+            old.unlink()
+
+    def rewind(self, committed_steps: int) -> dict[str, np.ndarray]:
+        """Steps back to an earlier commit whose carry is still kept; returns that carry."""
+        index = committed_steps // self.chunk_steps - 1
+        name = CARRY.format(index)
+        with np.load(self.path / name) as f:
+            carry = {k: f[k] for k in f.files}
+        self.committed = committed_steps
+        _write_json_atomic(self.path / MARKER, self._marker(False, name))
+        return carry
 
     def finish(self) -> None:
         if self.committed != self.steps:
             raise StoreError(f"store {str(self.path)!r}: finished after {self.committed} of {self.steps} steps")
         _write_json_atomic(self.path / MARKER, self._marker(True))
+        for old in self._carry_files():
+            old.unlink()
         self._unlock()
 
     def abort(self) -> None:

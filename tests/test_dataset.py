@@ -88,7 +88,8 @@ def chunk(value):
 def test_partial_store_is_not_valid_and_second_writer_refused(tmp_path):
     w = writer(tmp_path / "p.zarr")
     w.write_chunk(0, chunk(0.5), None)
-    with pytest.raises(StoreExistsError):
+    # the same command resumes an incomplete store, but not while another writer holds it
+    with pytest.raises(StoreLockedError, match="another process"):
         writer(tmp_path / "p.zarr")
     with pytest.raises(StoreLockedError, match="another process"):
         writer(tmp_path / "p.zarr", overwrite=True)
