@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Gathers the CPython 3.12 wheels that a GPU machine without a package index needs to run
+# rcnav's MJX backend and benchmarks (it has numpy, scipy and jax with CUDA already).
+# Usage: bench/gather_wheels.sh [DIR=.whl]; then on the machine:
+#   python3 -m pip install -q --no-index --no-deps --target /tmp/site DIR/*.whl && export PYTHONPATH=/tmp/site:$PWD
+set -euo pipefail
+dir=${1:-.whl}
+mkdir -p "$dir"
+pkgs=(
+  mujoco==4.0.1 mujoco-core==4.0.1 mujoco-mjx==3.17.0 glfw pyopengl absl-py etils trimesh
+  zarr==3.1.6 numcodecs==0.16.6 donfig pyyaml google-crc32c crc32c typing-extensions packaging
+  dm-control==1.0.52 dm-env dm-tree attrs wrapt labmaze lxml protobuf pyparsing tqdm
+  requests urllib3 idna charset-normalizer certifi
+)
+plat=()
+for n in 17 24 27 28 31 34 35; do plat+=(--platform "manylinux_2_${n}_x86_64"); done
+python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \
+  "${plat[@]}" --platform manylinux2014_x86_64 --platform manylinux1_x86_64 --platform any \
+  -d "$dir" "${pkgs[@]}"
+ls -la "$dir" | awk '{s+=$5} END {print "total bytes:", s}'
+# dm_control's wheel (56 MB) is mostly assets of its own tasks (soccer, walkers, dog);
+# rcnav uses only dm_control.mjcf and the maze covering. Drop the assets so the wheels
+# fit the 64 MiB that travels to the GPU machine.
+python3 - "$dir" <<'PY'
+import glob, os, sys, zipfile
+drop = ("dm_control/locomotion/soccer", "dm_control/locomotion/walkers", "dm_control/suite/dog_assets",
+        "dm_control/mujoco/testing", "dm_control/blender", "dm_control/mjcf/test_assets",
+        "dm_control/third_party", "dm_control/locomotion/mocap")
+for path in glob.glob(os.path.join(sys.argv[1], "dm_control-*.whl")):
+    src = zipfile.ZipFile(path)
+    tmp = path + ".slim"
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as out:
+        for item in src.infolist():
+            if not item.filename.startswith(drop) and not item.filename.endswith(".png"):
+                out.writestr(item, src.read(item.filename))
+    os.replace(tmp, path)
+PY
+du -sh "$dir"
