@@ -52,11 +52,9 @@ def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
     config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
     runner = MjxRollout(world, config, batch)
     carry = runner.initial_carry()
-    kidnap = jax.numpy.asarray(runner._kidnap_schedule(0, steps))
 
     def run(carry):
-        return runner.chunk_fn(runner.model, runner.params, carry, runner.keys, jax.numpy.int32(0), kidnap,
-                               length=steps, full_rate=False)
+        return runner.run_chunk(carry, 0, steps, full_rate=False)
 
     start = time.perf_counter()
     carry, out = run(carry)

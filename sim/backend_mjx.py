@@ -7,6 +7,12 @@ Batch element ``b`` uses seed ``config.seed + b``: its noise is the C backend's 
 that seed (``noise.block_noise``), so the two backends agree within float32 error.
 Each chunk is resampled on the device; while the host writes chunk k, the device
 already computes chunk k + 1 (JAX's asynchronous dispatch).
+
+Physics guard: an element whose state is not finite, or whose speed exceeds
+``MAX_SPEED``, is put back to the start state (its agent state too) before it senses
+anything, so no NaN reaches a record; the steps of such resets are reported per element.
+The carry of a chunk (the physics state fields a step reads, and the agent state) is
+returned to the host with it, for resuming.
 """
 
 from __future__ import annotations
@@ -28,10 +34,16 @@ from .resample import resample_records
 from .world import SimWorld
 
 
+MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
+CARRY_FIELDS = ("qpos", "qvel", "act", "mocap_pos", "mocap_quat", "qacc_warmstart", "sensordata", "time")
+
+
 class BatchChunk(NamedTuple):
     index: int
     full: dict | None     # (B, T, ...) host arrays, when full-rate data is kept
     resampled: dict       # (B, T / factor, ...) host arrays
+    resets: np.ndarray    # (B, T) bool: the physics guard reset the element at that step
+    carry: list           # per element: the carry after this chunk, as named host arrays
 
 
 class MjxRollout:
@@ -52,19 +64,43 @@ class MjxRollout:
         # faster and one compiled program serves every seed and config of a world and shape
         self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"))
 
-    def initial_carry(self):
+        self.start = self._start_state()
+
+    def _start_state(self):
+        """(data, agent state) of one robot at the keyframe ``start``."""
         mjx, ids = self.mjx, self.world.ids
         data = mjx.make_data(self.model)
-        qpos = jnp.asarray(self.world.model.key_qpos[0], jnp.float32)   # keyframe "start"
+        qpos = jnp.asarray(self.world.model.key_qpos[0], jnp.float32)
         data = mjx.forward(self.model, data.replace(qpos=qpos))
-        agent = A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
-        one = (data, agent)
-        return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), one)
+        return data, A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
 
-    def _step(self, m, p, carry, inputs):
+    def initial_carry(self):
+        return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start)
+
+    def carry_to_host(self, carry) -> list[dict]:
+        """The carry of every element as named host arrays."""
+        data, state = jax.device_get(carry)
+        fields = {f"data_{k}": np.asarray(getattr(data, k)) for k in CARRY_FIELDS}
+        fields.update({f"agent_{k}": np.asarray(v) for k, v in state._asdict().items()})
+        return [{k: v[b] for k, v in fields.items()} for b in range(self.batch)]
+
+    def carry_from_host(self, carries: list[dict]):
+        """The inverse of :meth:`carry_to_host`, on the start state's structure."""
+        def stacked(key):
+            return jnp.asarray(np.stack([c[key] for c in carries]))
+        data0, state0 = self.initial_carry()
+        data = data0.replace(**{k: stacked(f"data_{k}").astype(getattr(data0, k).dtype) for k in CARRY_FIELDS})
+        state = A.AgentState(**{k: stacked(f"agent_{k}").astype(getattr(state0, k).dtype)
+                                for k in A.AgentState._fields})
+        return data, state
+
+    def _step(self, m, p, start, carry, inputs):
         mjx, ids = self.mjx, self.world.ids
         data, state = carry
         n_dist, n_wander, n_blink, kidnap = inputs
+        healthy = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+                   & (jnp.max(jnp.abs(data.qvel)) < MAX_SPEED))
+        data, state = jax.tree.map(lambda now, fresh: jnp.where(healthy, now, fresh), (data, state), start)
         qpos = data.qpos
         if self.points.shape[0]:
             moved = kidnap >= 0
@@ -90,7 +126,7 @@ class MjxRollout:
         data = data.replace(qvel=data.qvel.at[ids.dof_adr].set(qvel),
                             ctrl=data.ctrl.at[ids.wheel_act].set(wheels))
         data = mjx.step(m, data)
-        return (data, state), record
+        return (data, state), (record, ~healthy)
 
     def _kidnap_schedule(self, start, length):
         kidnap = np.full(length, -1, np.int32)
@@ -99,39 +135,50 @@ class MjxRollout:
                 kidnap[step - start] = location
         return kidnap
 
-    def _chunk(self, m, p, carry, keys, start, kidnap, length: int, full_rate: bool):
+    def _chunk(self, m, p, start_state, carry, keys, start, kidnap, length: int, full_rate: bool):
         factor = self.config.resample_factor
         world = self.world
 
         def one(carry_b, key):
             noise = block_noise(key, start // factor, length // factor, factor, self.n_obstacles)
-            carry_b, records = jax.lax.scan(partial(self._step, m, p), carry_b,
-                                            (noise.distance, noise.wander, noise.blink, kidnap))
+            carry_b, (records, resets) = jax.lax.scan(
+                partial(self._step, m, p, start_state), carry_b,
+                (noise.distance, noise.wander, noise.blink, kidnap))
             full = dict(zip(A.StepRecord._fields, records))
             resampled = resample_records(jnp, full, factor, len(world.spec.location_points),
                                          len(world.spec.events))
-            return carry_b, (full if full_rate else None, resampled)
+            return carry_b, (full if full_rate else None, resampled, resets)
 
         return jax.vmap(one)(carry, keys)
 
+    def run_chunk(self, carry, start: int, length: int, full_rate: bool):
+        """Dispatches one chunk (asynchronously); returns (carry, (full, resampled, resets))."""
+        kidnap = jnp.asarray(self._kidnap_schedule(start, length))
+        return self.chunk_fn(self.model, self.params, self.start, carry, self.keys, jnp.int32(start),
+                             kidnap, length=length, full_rate=full_rate)
 
-def rollout_mjx(world: SimWorld, config: RolloutConfig, batch: int) -> Iterator[BatchChunk]:
-    """Runs ``batch`` rollouts (seeds ``config.seed .. + batch - 1``) and yields them chunk by chunk."""
+
+def rollout_mjx(world: SimWorld, config: RolloutConfig, batch: int, start_chunk: int = 0,
+                carries: list[dict] | None = None) -> Iterator[BatchChunk]:
+    """Runs ``batch`` rollouts (seeds ``config.seed .. + batch - 1``) and yields them chunk by chunk.
+
+    Args:
+      start_chunk, carries: continue after chunk ``start_chunk - 1`` from the per-element
+        carries saved with it (``BatchChunk.carry``).
+    """
     runner = MjxRollout(world, config, batch)
-    carry = runner.initial_carry()
-    starts = list(range(0, config.steps, config.chunk_steps))
+    carry = runner.carry_from_host(carries) if carries is not None else runner.initial_carry()
+    starts = list(range(0, config.steps, config.chunk_steps))[start_chunk:]
 
     def launch(start):
-        length = min(config.chunk_steps, config.steps - start)
-        kidnap = jnp.asarray(runner._kidnap_schedule(start, length))
-        return runner.chunk_fn(runner.model, runner.params, carry, runner.keys, jnp.int32(start),
-                               kidnap, length=length, full_rate=config.full_rate)
+        return runner.run_chunk(carry, start, min(config.chunk_steps, config.steps - start), config.full_rate)
 
-    pending = launch(starts[0])
-    for index in range(len(starts)):
-        carry, (full, resampled) = pending
-        if index + 1 < len(starts):
-            pending = launch(starts[index + 1])      # dispatched before the host waits on chunk k
+    pending = launch(starts[0]) if starts else None
+    for k, start in enumerate(starts):
+        carry, (full, resampled, resets) = pending
+        if k + 1 < len(starts):
+            pending = launch(starts[k + 1])      # dispatched before the host waits on this chunk
         resampled = jax.device_get(resampled)
         full = jax.device_get(full) if full is not None else None
-        yield BatchChunk(index, full, resampled)
+        yield BatchChunk(start_chunk + k, full, resampled, np.asarray(resets),
+                         runner.carry_to_host(carry))

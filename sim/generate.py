@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+
+import numpy as np
 from importlib import metadata
 from pathlib import Path
 
@@ -11,7 +13,7 @@ from tqdm import tqdm
 
 from .backend_c import rollout_c
 from .config import RolloutConfig
-from .store import StoreExistsError, StoreWriter
+from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
 VERSIONED = ("rcnav", "mujoco", "mujoco-mjx", "jax", "numpy", "zarr", "dm-control")
@@ -111,10 +113,11 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     seeds = [config.seed + b for b in range(batch)]
     paths = [out_dir / store_name(config.world, s) for s in seeds]
     configs = [dataclasses.replace(config, seed=s) for s in seeds]
-    if not overwrite:     # refuse before anything runs, not after some stores are written
+    if not overwrite:     # refuse before anything runs (incomplete stores are resumed)
         for path in paths:
-            if path.exists():
-                raise StoreExistsError(f"output {str(path)!r}: exists; pass --overwrite to replace it")
+            if path.exists() and (is_complete(path) or not path.is_dir()):
+                raise StoreExistsError(f"output {str(path)!r}: exists (complete); pass --overwrite "
+                                       "to replace it")
     if backend == "c":
         if batch == 1:
             return [generate(configs[0], paths[0], overwrite=overwrite, progress=progress, world=world)]
@@ -131,13 +134,20 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     try:
         for c, p in zip(configs, paths):
             writers.append(_writer(world, c, p, "mjx", overwrite))
-        with tqdm(total=config.steps * batch, unit="step", unit_scale=True, disable=not progress,
-                  desc=f"{world.spec.name} mjx x{batch}") as bar:
-            for chunk in rollout_mjx(world, config, batch):
+        # Resume: the stores of a batch commit one after another, so a kill can leave them
+        # one chunk apart; all continue from the earliest commit (each keeps two carries).
+        done = min(w.committed for w in writers)
+        carries = [w.carry if w.committed == done else w.rewind(done) for w in writers]
+        start_chunk = done // config.chunk_steps
+        with tqdm(total=config.steps * batch, initial=done * batch, unit="step", unit_scale=True,
+                  disable=not progress, desc=f"{world.spec.name} mjx x{batch}") as bar:
+            for chunk in rollout_mjx(world, config, batch, start_chunk, carries if done else None):
+                start = chunk.index * config.chunk_steps
                 for b, writer in enumerate(writers):
                     writer.write_chunk(chunk.index, {k: v[b] for k, v in chunk.resampled.items()},
-                                       {k: v[b] for k, v in chunk.full.items()} if chunk.full else None)
-                bar.update(chunk.resampled["pose"].shape[1] * config.resample_factor * batch)
+                                       {k: v[b] for k, v in chunk.full.items()} if chunk.full else None,
+                                       chunk.carry[b], (start + np.flatnonzero(chunk.resets[b])).tolist())
+                bar.update(chunk.resets.shape[1] * batch)
         for writer in writers:
             writer.finish()
     except BaseException:

@@ -89,6 +89,14 @@ def read_marker(path: str | Path) -> dict:
         raise StoreError(f"store {str(path)!r}: corrupt commit marker ({exc})") from None
 
 
+def is_complete(path: str | Path) -> bool:
+    """Whether ``path`` holds a finished store."""
+    try:
+        return bool(read_marker(path).get("complete"))
+    except StoreError:
+        return False
+
+
 class StoreWriter:
     """Writes one rollout store chunk by chunk.
 
@@ -107,13 +115,14 @@ class StoreWriter:
         self.steps, self.chunk_steps, self.factor = steps, chunk_steps, factor
         self.full_rate = full_rate
         self.carry: dict[str, np.ndarray] | None = None   # set when resuming
+        self.physics_resets: list[int] = []    # steps at which the physics guard reset the rollout
         meta = {**attrs, "schema_version": SCHEMA_VERSION, "steps": steps, "resample_factor": factor,
                 "chunk_steps": chunk_steps, "full_rate": full_rate}
         if self.path.exists():
             if not self.path.is_dir():
                 raise StoreExistsError(f"output {str(self.path)!r}: exists and is not a store folder")
             if not overwrite:
-                if self._is_complete():
+                if is_complete(self.path):
                     raise StoreExistsError(f"output {str(self.path)!r}: exists (complete); pass "
                                            "--overwrite to replace it")
                 self._resume(meta)
@@ -158,11 +167,13 @@ class StoreWriter:
         try:
             root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
             stored = json.loads(json.dumps(dict(root.attrs).get("rcnav", {})))
+            stored.pop("physics_resets", None)
             wanted = json.loads(json.dumps(meta))
             if stored != wanted:
                 diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
                 raise refuse(f"was written by another command or version (differs in: {', '.join(diff)})")
             self.committed = int(marker["committed_steps"])
+            self.physics_resets = [int(s) for s in marker.get("physics_resets", [])]
             if self.committed:
                 name = marker.get("carry")
                 try:
@@ -175,12 +186,6 @@ class StoreWriter:
         except BaseException:
             self._unlock()
             raise
-
-    def _is_complete(self) -> bool:
-        try:
-            return bool(read_marker(self.path).get("complete"))
-        except StoreError:
-            return False
 
     def _lock(self) -> None:
         self._lock_file = open(self.path / LOCK, "a+")
@@ -198,7 +203,8 @@ class StoreWriter:
 
     def _marker(self, complete: bool, carry: str | None = None) -> dict:
         out = {"committed_steps": self.committed, "steps": self.steps, "chunk_steps": self.chunk_steps,
-               "complete": complete, "schema_version": SCHEMA_VERSION}
+               "complete": complete, "schema_version": SCHEMA_VERSION,
+               "physics_resets": self.physics_resets}
         if carry:
             out["carry"] = carry
         return out
@@ -207,8 +213,10 @@ class StoreWriter:
         return sorted(self.path.glob("rcnav_carry_*.npz"))
 
     def write_chunk(self, index: int, resampled: dict[str, np.ndarray], full: dict[str, np.ndarray] | None,
-                    carry: dict[str, np.ndarray] | None = None):
-        """Writes chunk ``index`` of every array, saves the carry after it, then commits both."""
+                    carry: dict[str, np.ndarray] | None = None, resets: list[int] = ()):
+        """Writes chunk ``index`` of every array, saves the carry after it, then commits both.
+
+        ``resets``: steps of this chunk at which the physics guard reset the rollout."""
         start = index * self.chunk_steps
         if start != self.committed:
             raise StoreError(f"store {str(self.path)!r}: chunk {index} out of order "
@@ -232,23 +240,29 @@ class StoreWriter:
                 os.fsync(f.fileno())
             os.replace(tmp, self.path / name)
         self.committed = start + length
+        self.physics_resets = [s for s in self.physics_resets if s < start] + [int(s) for s in resets]
         _write_json_atomic(self.path / MARKER, self._marker(False, name))
         for old in self._carry_files()[:-2]:     # the last two: a batch may rewind one chunk
             old.unlink()
 
-    def rewind(self, committed_steps: int) -> dict[str, np.ndarray]:
-        """Steps back to an earlier commit whose carry is still kept; returns that carry."""
-        index = committed_steps // self.chunk_steps - 1
-        name = CARRY.format(index)
-        with np.load(self.path / name) as f:
-            carry = {k: f[k] for k in f.files}
+    def rewind(self, committed_steps: int) -> dict[str, np.ndarray] | None:
+        """Steps back to an earlier commit whose carry is still kept; returns that carry
+        (None when rewinding to the start)."""
+        carry, name = None, None
+        if committed_steps:
+            name = CARRY.format(committed_steps // self.chunk_steps - 1)
+            with np.load(self.path / name) as f:
+                carry = {k: f[k] for k in f.files}
         self.committed = committed_steps
+        self.physics_resets = [s for s in self.physics_resets if s < committed_steps]
         _write_json_atomic(self.path / MARKER, self._marker(False, name))
         return carry
 
     def finish(self) -> None:
         if self.committed != self.steps:
             raise StoreError(f"store {str(self.path)!r}: finished after {self.committed} of {self.steps} steps")
+        root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
+        root.attrs["rcnav"] = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
         _write_json_atomic(self.path / MARKER, self._marker(True))
         for old in self._carry_files():
             old.unlink()

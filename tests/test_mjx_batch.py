@@ -1,0 +1,62 @@
+"""MJX batches: the physics guard resets a broken element and only it; a batch killed
+between commits resumes to stores byte-identical to an unbroken run."""
+
+import hashlib
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from sim.backend_mjx import MjxRollout
+from sim.config import RolloutConfig
+from sim.dataset import open_dataset
+from sim.generate import generate_batch
+from sim.store import StoreWriter
+
+CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
+
+
+def digest(path: Path) -> dict:
+    return {str(f.relative_to(path)): hashlib.sha256(f.read_bytes()).hexdigest()
+            for f in sorted(path.rglob("*")) if f.is_file()}
+
+
+def test_guard_resets_only_the_broken_element(worlds):
+    runner = MjxRollout(worlds("corridor_blink"), CFG, batch=3)
+    clean = runner.initial_carry()
+    data, state = clean
+    broken = (data.replace(qvel=data.qvel.at[1, 0].set(jnp.nan)), state)
+    _, (full_c, res_c, resets_c) = runner.run_chunk(clean, 0, 200, full_rate=True)
+    _, (full_b, res_b, resets_b) = runner.run_chunk(broken, 0, 200, full_rate=True)
+    resets_b = np.asarray(resets_b)
+    assert resets_b[1, 0] and resets_b.sum() == 1 and not np.asarray(resets_c).any()
+    for name, value in jax.device_get(full_b).items():
+        assert np.all(np.isfinite(value)), name
+        clean_value = np.asarray(full_c[name])
+        assert np.array_equal(value[[0, 2]], clean_value[[0, 2]]), name
+        assert np.array_equal(value[1], clean_value[1]), name   # reset to the start it began from
+
+
+def test_killed_batch_resumes_bit_identical(tmp_path, monkeypatch):
+    reference = generate_batch(CFG, tmp_path / "ref", 2, backend="mjx", progress=False)
+    out = tmp_path / "killed"
+    real = StoreWriter.write_chunk
+    calls = []
+
+    def dying(self, index, *args, **kw):
+        calls.append(index)
+        if len(calls) == 2:          # store 0 has committed chunk 0, store 1 has not: one apart
+            raise KeyboardInterrupt("killed")
+        return real(self, index, *args, **kw)
+
+    monkeypatch.setattr(StoreWriter, "write_chunk", dying)
+    with pytest.raises(KeyboardInterrupt):
+        generate_batch(CFG, out, 2, backend="mjx", progress=False)
+    monkeypatch.setattr(StoreWriter, "write_chunk", real)
+    assert [open_dataset(p, allow_partial=True).complete for p in sorted(out.iterdir())] == [False, False]
+    paths = generate_batch(CFG, out, 2, backend="mjx", progress=False)
+    for a, b in zip(paths, reference):
+        assert digest(a) == digest(b)
+        assert open_dataset(a).attrs["physics_resets"] == []
