@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 from . import controller, dynamics, kinematics, labels, readings
 from .params import WorldParams
+from .xputil import clip
 
 
 class AgentState(NamedTuple):
@@ -63,8 +64,12 @@ def world_step(xp, p: WorldParams, a: AgentState, xy, blink_uniform):
 
 
 def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState, pose,
-               ray_dist, ray_geom, touch, distance_noise, wander_noise, obstacle_mocap):
+               ray_dist, ray_geom, touch, distance_noise, wander_noise, obstacle_mocap,
+               scripted_turn=None):
     """Readings, control decision and labels of one step.
+
+    Args:
+      scripted_turn: () steering adjustment [deg] that replaces the controller's (open loop).
 
     Returns:
       (state, base_velocity (3,), wheel_speeds (2,), record).
@@ -73,6 +78,8 @@ def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState
     r = readings.sense(xp, p, ray_dist, ray_geom, touch, distance_noise)
     turn, wander, wall_memory = controller.steer(xp, p, c, r.distance, r.hit_class, a.wander,
                                                  a.wall_memory, wander_noise)
+    if scripted_turn is not None:     # open loop: a given steering sequence replaces the controller
+        turn = clip(xp, scripted_turn, -p.max_turn_deg, p.max_turn_deg)
     wheels = kinematics.wheel_speeds(xp, p, turn)
     qvel = kinematics.base_velocity(xp, p, heading, wheels)
     event_id, event_timer, event = labels.event_step(xp, p, a.prev_xy, xy, a.event_id, a.event_timer)

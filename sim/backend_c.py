@@ -91,12 +91,14 @@ def reset(world: SimWorld, data: mujoco.MjData) -> None:
 
 
 def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
-              carry: dict | None = None) -> Iterator[Chunk]:
+              carry: dict | None = None, steering: np.ndarray | None = None) -> Iterator[Chunk]:
     """Runs one rollout and yields it chunk by chunk (``config.chunk_steps`` steps each).
 
     Args:
       start_chunk, carry: continue a rollout after chunk ``start_chunk - 1``, from the carry
         saved with it (``Chunk.carry``); the result is bit-identical to an unbroken run.
+      steering: (steps,) steering adjustments [deg] to apply instead of the controller's
+        (open loop; the wheel speeds follow from them).
     """
     m, ids, p = world.model, world.ids, host_params(world.params)
     if not config.noise:
@@ -140,7 +142,7 @@ def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
             touch = data.sensordata[ids.touch_adr]
             state, qvel, wheels, rec = A.agent_step(
                 np, p, c, state, pose, dist, geomid, touch, n_dist[i], n_wander[i],
-                obstacle_mocap)
+                obstacle_mocap, None if steering is None else float(steering[t]))
             data.qvel[dof_adr] = qvel
             data.ctrl[ids.wheel_act] = wheels
             mujoco.mj_step(m, data)

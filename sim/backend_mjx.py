@@ -97,7 +97,7 @@ class MjxRollout:
     def _step(self, m, p, start, carry, inputs):
         mjx, ids = self.mjx, self.world.ids
         data, state = carry
-        n_dist, n_wander, n_blink, kidnap = inputs
+        n_dist, n_wander, n_blink, kidnap, scripted = inputs
         healthy = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
                    & (jnp.max(jnp.abs(data.qvel)) < MAX_SPEED))
         data, state = jax.tree.map(lambda now, fresh: jnp.where(healthy, now, fresh), (data, state), start)
@@ -122,7 +122,8 @@ class MjxRollout:
                                                 True, ids.robot_body))(vec)
         touch = data.sensordata[ids.touch_adr]
         state, qvel, wheels, record = A.agent_step(jnp, p, self.config.controller, state, pose, dist,
-                                                   geom, touch, n_dist, n_wander, obstacle_mocap)
+                                                   geom, touch, n_dist, n_wander, obstacle_mocap,
+                                                   None if scripted is None else scripted)
         data = data.replace(qvel=data.qvel.at[ids.dof_adr].set(qvel),
                             ctrl=data.ctrl.at[ids.wheel_act].set(wheels))
         data = mjx.step(m, data)
@@ -135,7 +136,8 @@ class MjxRollout:
                 kidnap[step - start] = location
         return kidnap
 
-    def _chunk(self, m, p, start_state, carry, keys, start, kidnap, length: int, full_rate: bool):
+    def _chunk(self, m, p, start_state, carry, keys, start, kidnap, steering, length: int,
+               full_rate: bool):
         factor = self.config.resample_factor
         world = self.world
 
@@ -143,7 +145,7 @@ class MjxRollout:
             noise = block_noise(key, start // factor, length // factor, factor, self.n_obstacles)
             carry_b, (records, resets) = jax.lax.scan(
                 partial(self._step, m, p, start_state), carry_b,
-                (noise.distance, noise.wander, noise.blink, kidnap))
+                (noise.distance, noise.wander, noise.blink, kidnap, steering))
             full = dict(zip(A.StepRecord._fields, records))
             resampled = resample_records(jnp, full, factor, len(world.spec.location_points),
                                          len(world.spec.events))
@@ -151,11 +153,15 @@ class MjxRollout:
 
         return jax.vmap(one)(carry, keys)
 
-    def run_chunk(self, carry, start: int, length: int, full_rate: bool):
-        """Dispatches one chunk (asynchronously); returns (carry, (full, resampled, resets))."""
+    def run_chunk(self, carry, start: int, length: int, full_rate: bool, steering=None):
+        """Dispatches one chunk (asynchronously); returns (carry, (full, resampled, resets)).
+
+        ``steering``: (length,) scripted steering [deg] for every element (open loop), or None.
+        """
         kidnap = jnp.asarray(self._kidnap_schedule(start, length))
+        steering = None if steering is None else jnp.asarray(steering, jnp.float32)
         return self.chunk_fn(self.model, self.params, self.start, carry, self.keys, jnp.int32(start),
-                             kidnap, length=length, full_rate=full_rate)
+                             kidnap, steering, length=length, full_rate=full_rate)
 
 
 def rollout_mjx(world: SimWorld, config: RolloutConfig, batch: int, start_chunk: int = 0,

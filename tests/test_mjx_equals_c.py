@@ -14,7 +14,7 @@ import pytest
 
 import mjcf
 from sim.backend_c import rollout_c
-from sim.backend_mjx import rollout_mjx
+from sim.backend_mjx import MjxRollout, rollout_mjx
 from sim.config import RolloutConfig
 from sim.dataset import open_dataset
 from sim.generate import generate_batch, store_name
@@ -62,3 +62,35 @@ def test_batch_stores_match_c(tmp_path, worlds):
     da, db = open_dataset(paths[0]), open_dataset(c_paths[0])
     assert np.abs(da["inputs"] - db["inputs"]).max() < 1e-3
     assert np.array_equal(da["location"], db["location"])
+
+
+@pytest.mark.parametrize("name", WORLDS)
+def test_open_loop_same_steering_same_readings(worlds, name):
+    """Open loop: one scripted steering sequence from the same start (it drives the robot
+    into walls, so contacts are exercised). Until the first contact the backends agree to
+    float32 rounding (1e-4 m); pressed against a wall, C MuJoCo (float64) and MJX (float32)
+    resolve the soft contact slightly differently: over the 500 steps we state 1 cm on
+    positions and 0.02 (3 cm) on 99 % of the distance readings; the rest are rays that
+    graze an edge and hit a near face in one backend and a far one in the other (a jump
+    of up to 0.44 was seen for a 2.6 mm pose difference). Contacts, colours: 98 % equal."""
+    w = worlds(name)
+    cfg = RolloutConfig(world=name, steps=STEPS, chunk_steps=STEPS, noise=False)
+    steering = 6.0 * np.sin(np.arange(STEPS) / 35.0) + 1.5
+    c_full = next(rollout_c(w, cfg, steering=steering)).full
+    runner = MjxRollout(w, cfg, batch=1)
+    _, (mjx_full, _, _) = runner.run_chunk(runner.initial_carry(), 0, STEPS, True, steering)
+    mjx_full = {k: np.asarray(v)[0] for k, v in mjx_full.items()}
+    assert np.allclose(mjx_full["steering"] * 30 - 15, steering, atol=1e-4)
+    touching = np.flatnonzero(c_full["contact"].max(axis=1) | mjx_full["contact"].max(axis=1))
+    first = touching[0] if len(touching) else STEPS
+    assert first > 50
+    pose_err = np.abs(mjx_full["pose"][:, :2] - c_full["pose"][:, :2]).max(axis=1)
+    ray_err = np.abs(mjx_full["distance"] - c_full["distance"])
+    dist_err = ray_err.max(axis=1)
+    print(f"{name}: first contact at step {first}; before it pose {pose_err[:first].max():.1e} m, "
+          f"distance {dist_err[:first].max():.1e}; after it pose {pose_err.max():.1e} m, "
+          f"distance {dist_err.max():.1e}, {(ray_err > 0.02).mean():.2%} of readings beyond 0.02")
+    assert pose_err[:first].max() < 1e-4 and dist_err[:first].max() < 1e-4
+    assert pose_err.max() < 0.01 and (ray_err <= 0.02).mean() > 0.99
+    assert (mjx_full["colour"] == c_full["colour"]).mean() > 0.98
+    assert (mjx_full["contact"] == c_full["contact"]).mean() > 0.98
