@@ -102,7 +102,7 @@ class ModelIds:
     chassis_geom: int
     qpos_adr: np.ndarray        # (3,) x, y, yaw
     dof_adr: np.ndarray         # (3,)
-    range_adr: np.ndarray       # (17,) sensordata addresses of the rangefinders
+    range_adr: np.ndarray       # (17,) sensordata addresses of the rangefinders, (0,) without them
     touch_adr: np.ndarray       # (17,) sensordata addresses of the touch sensors
     wheel_act: np.ndarray       # (2,) actuator ids, left then right
     target_mocap: np.ndarray    # (n_targets,) mocap ids
@@ -121,7 +121,8 @@ def model_ids(model: mujoco.MjModel) -> ModelIds:
     prefix = C.ROBOT + "/"
     robot_body = obj(mujoco.mjtObj.mjOBJ_BODY, prefix + C.CHASSIS)
     joints = [obj(mujoco.mjtObj.mjOBJ_JOINT, prefix + j) for j in C.JOINTS]
-    sensors = [obj(mujoco.mjtObj.mjOBJ_SENSOR, prefix + C.range_sensor(i)) for i in range(C.N_RAYS)]
+    sensors = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, prefix + C.range_sensor(i))
+               for i in range(C.N_RAYS)]
     touches = [obj(mujoco.mjtObj.mjOBJ_SENSOR, prefix + C.touch_sensor(i)) for i in range(C.N_RAYS)]
     wheels = [obj(mujoco.mjtObj.mjOBJ_ACTUATOR, prefix + w) for w in C.WHEELS]
 
@@ -143,7 +144,7 @@ def model_ids(model: mujoco.MjModel) -> ModelIds:
         chassis_geom=obj(mujoco.mjtObj.mjOBJ_GEOM, prefix + "shell"),
         qpos_adr=np.array([model.jnt_qposadr[j] for j in joints], np.int32),
         dof_adr=np.array([model.jnt_dofadr[j] for j in joints], np.int32),
-        range_adr=np.array([model.sensor_adr[s] for s in sensors], np.int32),
+        range_adr=np.array([model.sensor_adr[s] for s in sensors if s >= 0], np.int32),
         touch_adr=np.array([model.sensor_adr[s] for s in touches], np.int32),
         wheel_act=np.array(wheels, np.int32),
         target_mocap=mocaps(C.target_body),

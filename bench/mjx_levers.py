@@ -1,0 +1,111 @@
+"""Where MJX's time goes for one world: env-steps/s of model variants, side by side.
+
+Each row changes one more thing in the compiled model than the row above (the robot,
+controller, rays, colours, labels and resampling are the same in all):
+
+  as built        the world's MJCF as the simulator compiles it
+  -rangefinders   without the 17 rangefinder sensors (the readings come from the own
+                  ray pass anyway; MJX would cast every ray twice)
+  +cull 4         MJX's broad-phase cull: max_geom_pairs = max_contact_points = 4
+  +newton 1       solver iterations 1 (line search 4)
+  +condim 1       frictionless robot-wall contact (1 constraint row instead of 4)
+
+    python bench/mjx_levers.py [--world maze64] [--batch 16384] [--steps 200] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import jax
+import mujoco
+
+import mjcf
+from mjcf import constants as C
+from sim.backend_mjx import MjxRollout
+from sim.config import RolloutConfig
+from sim.params import world_params
+from sim.world import SimWorld, make_world
+
+
+def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
+    root = mjcf.build_mjcf(spec)
+    xml, assets = root.to_xml_string(), root.get_assets()
+
+    def compiled(edit):
+        s = mujoco.MjSpec.from_string(xml, assets)
+        edit(s)
+        return s.compile()
+
+    def no_range(s):
+        for sensor in list(s.sensors):
+            if sensor.type == mujoco.mjtSensor.mjSENS_RANGEFINDER:
+                s.delete(sensor)
+
+    def cull(s):
+        no_range(s)
+        s.add_numeric(name="max_geom_pairs", data=[4])
+        s.add_numeric(name="max_contact_points", data=[4])
+
+    def newton(s):
+        cull(s)
+        s.option.iterations = 1
+        s.option.ls_iterations = 4
+
+    def condim(s):
+        newton(s)
+        for g in s.geoms:
+            if g.name.endswith("shell"):
+                g.condim = 1
+
+    return [(name, compiled(edit)) for name, edit in
+            [("as built", lambda s: None), ("-rangefinders", no_range), ("+cull 4", cull),
+             ("+newton 1", newton), ("+condim 1", condim)]]
+
+
+def rate(world: SimWorld, batch: int, steps: int) -> tuple[float, float]:
+    config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
+    runner = MjxRollout(world, config, batch)
+    carry = runner.initial_carry()
+    t0 = time.perf_counter()
+    carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
+    jax.block_until_ready(out)
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(2):
+        t0 = time.perf_counter()
+        carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
+        jax.block_until_ready(out)
+        best = min(best, time.perf_counter() - t0)
+    return batch * steps / best, compile_s
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--world", default="maze64")
+    parser.add_argument("--batches", nargs="*", type=int, default=[16384])
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--out")
+    args = parser.parse_args()
+    base = make_world(args.world)
+    device = jax.devices()[0].device_kind
+    lines = [f"MJX env-steps/s by model variant, {args.world}, {device}, jax {jax.__version__}, "
+             f"chunks of {args.steps} steps", "",
+             "| variant | ngeom | batch | env-steps/s | compile s |", "|---|---:|---:|---:|---:|"]
+    for name, model in variant_models(base.spec):
+        ids = mjcf.model_ids(model)
+        world = SimWorld(base.spec, model, ids, world_params(base.spec, ids, 100))
+        for batch in args.batches:
+            r, c = rate(world, batch, args.steps)
+            lines.append(f"| {name} | {model.ngeom} | {batch:,} | {r:,.0f} | {c:.0f} |")
+            print(lines[-1], flush=True)
+    text = "\n".join(lines)
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
