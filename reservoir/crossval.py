@@ -1,0 +1,218 @@
+"""k-fold cross-validation of a batch of reservoirs (seeds x hyperparameters) in one program.
+
+States are harvested once per reservoir over the whole sequence; the folds are
+contiguous blocks of it. The normal equations are summed per fold, and the readout
+of fold ``k`` is solved from the totals minus fold ``k``, so k folds cost about one fit.
+Long sequences go in chunks of at most ``chunk`` samples (a chunk never straddles two
+folds): a first pass sums the normal equations, a second pass harvests again and
+scores the readouts, so memory is bounded by the chunk size. A sequence no longer
+than one chunk is harvested once, in one compiled call.
+
+Batching: the S reservoirs (seeds) are split over all devices (``shard_map``; on a CPU,
+one device per core when the process asks XLA for them); on each device the seeds and
+the H hyperparameter points are vmapped (accelerators) or looped over (CPU, see
+``default_vectorize``). Readouts are fitted in float64 (see
+``readout``), inside ``jax.enable_x64``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache, partial
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec as P
+
+from .config import Architecture, Hyperparameters, ReservoirConfigError, validate_hyperparameters
+from .network import Reservoir, harvest, make_reservoir
+from .readout import FoldStatistics, Task, add_statistics, block_confusion, block_statistics, fit_folds
+
+DEFAULT_CHUNK = 4096
+
+
+def fold_bounds(n: int, n_folds: int) -> list[int]:
+    """Start of each of ``n_folds`` contiguous folds of ``n`` samples, and ``n``."""
+    if n_folds < 2:
+        raise ReservoirConfigError(f"folds = {n_folds!r}: must be >= 2")
+    if n < n_folds:
+        raise ReservoirConfigError(f"folds = {n_folds}: more folds than the {n} samples")
+    return [k * n // n_folds for k in range(n_folds + 1)]
+
+
+def default_vectorize() -> bool:
+    """Vectorise over seeds and grid points on accelerators; loop over them on a CPU.
+
+    On a CPU a harvest step is a matrix-vector product bound by memory, and one
+    reservoir's weights stay in cache; batched LAPACK calls (the Cholesky factorisations
+    of vmapped fits) also deadlocked XLA's CPU client with several host devices.
+    """
+    return jax.default_backend() != "cpu"
+
+
+@partial(jax.jit, static_argnames=("n_seeds", "n_inputs", "arch"))
+def make_reservoirs(key: jax.Array, n_seeds: int, n_inputs: int,
+                    arch: Architecture = Architecture()) -> Reservoir:
+    """``n_seeds`` reservoirs from one key (reservoir ``s`` from ``jax.random.split(key)[s]``)."""
+    keys = jax.random.split(key, n_seeds)
+    return jax.vmap(make_reservoir, in_axes=(0, None, None))(keys, n_inputs, arch)
+
+
+def _each(fn, xs, vectorize: bool):
+    """``fn`` over the leading axis of the pytree ``xs``: vmapped, or a loop (``lax.map``)."""
+    return jax.vmap(fn)(xs) if vectorize else jax.lax.map(fn, xs)
+
+
+def _fused(res, grid, u, classes, *, bounds, task, vectorize):
+    """Harvest, fold sums, fits and scores of every (grid point, seed)."""
+    def one(h, r):
+        states, _ = harvest(r, h, u)
+        blocks = [(states[a:b], classes[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+        stats = jax.tree.map(lambda *x: jnp.stack(x), *[block_statistics(s, c, task) for s, c in blocks])
+        readouts = fit_folds(stats, h.ridge)
+        confusion = sum(block_confusion(s, c, k, readouts, task) for k, (s, c) in enumerate(blocks))
+        return confusion, readouts
+    return _each(lambda h: _each(lambda r: one(h, r), res, vectorize), grid, vectorize)
+
+
+def _first_pass(res, x0, grid, u, classes, length, *, task, vectorize):
+    def one(h, r, x):
+        states, _ = harvest(r, h, u, x)
+        return states[length - 1], block_statistics(states, classes, task)
+    return _each(lambda hx: _each(lambda rx: one(hx[0], *rx), (res, hx[1]), vectorize), (grid, x0), vectorize)
+
+
+def _fit(stats, grid, *, vectorize):
+    return _each(lambda sh: _each(lambda st: fit_folds(st, sh[1].ridge), sh[0], vectorize),
+                 (stats, grid), vectorize)
+
+
+def _second_pass(res, x0, readouts, grid, u, classes, length, fold, *, task, vectorize):
+    def one(h, r, x, w):
+        states, _ = harvest(r, h, u, x)
+        return states[length - 1], block_confusion(states, classes, fold, w, task)
+    return _each(lambda hxw: _each(lambda rxw: one(hxw[0], *rxw), (res, hxw[1], hxw[2]), vectorize),
+                 (grid, x0, readouts), vectorize)
+
+
+def seed_mesh() -> Mesh:
+    """All devices of the default backend on one axis: reservoirs are split over them.
+
+    On a CPU, start the process with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
+    to get N devices (one per core); ``rcnav train`` does this itself.
+    """
+    return Mesh(np.array(jax.devices()), ("seeds",))
+
+
+@lru_cache(maxsize=64)
+def _programs(mesh: Mesh, bounds: tuple, task: Task, vectorize: bool):
+    """The compiled steps for one data shape, seeds split over the mesh."""
+    s, r, hs = P("seeds"), P(), P(None, "seeds")
+
+    def split(fn, in_specs, out_specs, **kw):
+        return jax.jit(jax.shard_map(partial(fn, vectorize=vectorize, **kw), mesh=mesh,
+                                     in_specs=in_specs, out_specs=out_specs, check_vma=False))
+
+    fused = split(_fused, (s, r, r, r), (hs, hs), bounds=bounds, task=task)
+    first = split(_first_pass, (s, hs, r, r, r, r), (hs, hs), task=task)
+    fit = split(_fit, (hs, r), hs)
+    second = split(_second_pass, (s, hs, hs, r, r, r, r, r), (hs, hs), task=task)
+    return fused, first, second, fit
+
+
+def as_grid(hyper: Hyperparameters) -> Hyperparameters:
+    """Hyperparameters with every leaf of shape (H,) (scalars become a grid of one)."""
+    validate_hyperparameters(hyper)
+    leaves = [np.atleast_1d(np.asarray(v, np.float32)) for v in hyper]
+    h = max(len(v) for v in leaves)
+    if any(v.ndim != 1 or len(v) not in (1, h) for v in leaves):
+        raise ReservoirConfigError(f"hyperparameter grid: leaves of shapes {[v.shape for v in leaves]} "
+                                   "do not broadcast to one axis")
+    return Hyperparameters(*(jnp.asarray(np.broadcast_to(v, (h,))) for v in leaves))
+
+
+def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
+                   classes: np.ndarray, task: Task, n_folds: int, chunk: int = DEFAULT_CHUNK,
+                   vectorize: bool | None = None,
+                   progress: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-validates every reservoir at every hyperparameter point.
+
+    Args:
+      reservoirs: a batch of S reservoirs (leaves with a leading seed axis).
+      hyper: scalars or (H,) grid leaves.
+      inputs: (T, n_inputs); classes: (T,) int in [-1, n_classes), -1 = unknown (ignored).
+      chunk: most samples harvested at once; a longer sequence takes two passes.
+      vectorize: vmap over seeds and grid points (default: on accelerators) or loop.
+      progress: called with the number of samples done after each chunk (each pass).
+
+    Returns:
+      (confusion (H, S, k, 2, C, C) int64 [fold, train/test, true, predicted],
+       readouts (H, S, k, N + 1, n_outputs) float64).
+    """
+    inputs = np.asarray(inputs, np.float32)
+    classes = np.asarray(classes)
+    if inputs.ndim != 2 or classes.ndim != 1 or len(inputs) != len(classes):
+        raise ReservoirConfigError(f"inputs of shape {inputs.shape} and labels of shape {classes.shape}: "
+                                   "need (T, n_inputs) and (T,)")
+    if inputs.shape[1] + 1 != reservoirs.w_in.shape[-1]:
+        raise ReservoirConfigError(f"inputs have {inputs.shape[1]} columns; the reservoirs were built "
+                                   f"for {reservoirs.w_in.shape[-1] - 1}")
+    if not np.all(np.isfinite(inputs)):
+        bad = np.argwhere(~np.isfinite(inputs))[0]
+        raise ReservoirConfigError(f"inputs[{bad[0]}, {bad[1]}] = {inputs[tuple(bad)]}: not finite")
+    if len(classes) and (classes.min() < -1 or classes.max() >= task.n_classes):
+        value = classes.min() if classes.min() < -1 else classes.max()
+        raise ReservoirConfigError(f"label {int(value)}: out of range [-1, {task.n_classes - 1}] "
+                                   f"for {task.n_classes} classes")
+    if chunk < 1:
+        raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
+    classes = classes.astype(np.int32)
+    bounds = tuple(fold_bounds(len(classes), n_folds))
+    grid = as_grid(hyper)
+    mesh = seed_mesh()
+    n_seeds, n_dev = reservoirs.w_unit.shape[0], mesh.devices.size
+    padded = -(-n_seeds // n_dev) * n_dev     # seeds padded to a multiple of the devices
+    if padded != n_seeds:
+        reservoirs = jax.tree.map(lambda x: jnp.concatenate([x, x[:padded - n_seeds]]), reservoirs)
+    vectorize = default_vectorize() if vectorize is None else vectorize
+    fused, first, second, fit = _programs(mesh, bounds, task, vectorize)
+
+    def done(confusion, readouts):
+        return (np.asarray(confusion, np.int64)[:, :n_seeds], np.asarray(readouts)[:, :n_seeds])
+
+    with jax.enable_x64(True):
+        if len(classes) <= chunk:
+            confusion, readouts = fused(reservoirs, grid, jnp.asarray(inputs), jnp.asarray(classes))
+            if progress:
+                progress(len(classes))
+            return done(confusion, readouts)
+
+        def blocks():
+            """(fold, length, inputs, classes) chunks, padded to ``chunk`` with class -1."""
+            for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+                for start in range(a, b, chunk):
+                    stop = min(start + chunk, b)
+                    pad = chunk - (stop - start)
+                    u = np.pad(inputs[start:stop], ((0, pad), (0, 0)))
+                    c = np.pad(classes[start:stop], (0, pad), constant_values=-1)
+                    yield k, stop - start, jnp.asarray(u), jnp.asarray(c)
+
+        h, size = len(grid.spectral_radius), reservoirs.w_unit.shape[-1]
+        zeros = jnp.zeros((h, padded, size), jnp.float32)
+        x, sums = zeros, [None] * n_folds
+        for k, m, u, c in blocks():
+            x, part = first(reservoirs, x, grid, u, c, jnp.int32(m))
+            sums[k] = part if sums[k] is None else add_statistics(sums[k], part)
+            if progress:
+                progress(m)
+        stats = FoldStatistics(*(jnp.stack(f, axis=2) for f in zip(*sums)))   # (H, S, k, ...)
+        readouts = fit(stats, grid)
+        x = zeros
+        confusion = np.zeros((h, padded, n_folds, 2, task.n_classes, task.n_classes), np.int64)
+        for k, m, u, c in blocks():
+            x, part = second(reservoirs, x, readouts, grid, u, c, jnp.int32(m), jnp.int32(k))
+            confusion += np.asarray(part, np.int64)
+            if progress:
+                progress(m)
+        return done(confusion, readouts)

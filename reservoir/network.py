@@ -1,0 +1,94 @@
+"""The reservoir: random matrices (sec. 2) and the harvesting of its states (eq. 1).
+
+Time alignment: the state that has seen ``u(t)`` classifies sample ``t``::
+
+    x(t) = (1 - a) x(t-1) + a tanh(s W_in [u(t); b] + W x(t-1)),   x(-1) = 0
+
+which is the paper's eq. 1 with the time index shifted by one (its ``x(t+1)`` is our
+``x(t)``); ``a`` (leak rate) = 1, ``s`` (input scaling) = 1 and ``b`` (bias input) = 0
+give the paper's network exactly. All functions are for one reservoir; ``vmap`` them
+over a batch of keys or hyperparameters.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from .config import Architecture, Hyperparameters
+
+HIGHEST = jax.lax.Precision.HIGHEST   # full float32 products on GPUs (no TF32)
+SQUARINGS = 12                        # spectral radius from ||W^(2^12)||^(2^-12), extrapolated
+
+
+class Reservoir(NamedTuple):
+    w_in: jax.Array     # (N, n_inputs + 1): input weights, last column for the bias input
+    w_unit: jax.Array   # (N, N): recurrent weights scaled to spectral radius 1
+
+
+def spectral_radius(w: jax.Array, squarings: int = SQUARINGS) -> jax.Array:
+    """Largest absolute eigenvalue of a square matrix, by Gelfand's formula.
+
+    ``L_j = log ||W^k||/k`` with ``k = 2^j`` (repeated squaring of the normalised matrix, the
+    logarithms of the norms accumulated) tends to ``log rho`` with an error ``c / k``; the
+    Richardson step ``2 L_J - L_(J-1)`` removes that term. Pure matrix products, fast on
+    any device (``jnp.linalg.eigvals`` runs on the CPU only). For 400 x 400 Gaussian
+    matrices, 12 squarings agree with ``numpy.linalg.eigvals`` to 1.5e-4 (worst of 60;
+    the tests check 1e-3 over 30 seeds).
+    """
+    def square(carry, _):
+        a, log_norm = carry
+        a2 = jnp.matmul(a, a, precision=HIGHEST)
+        n = jnp.linalg.norm(a2)
+        log_norm = 2.0 * log_norm + jnp.log(n)
+        return (a2 / n, log_norm), log_norm
+
+    n0 = jnp.linalg.norm(w)
+    safe = jnp.where(n0 > 0, n0, 1.0)
+    _, log_norms = jax.lax.scan(square, (w / safe, jnp.log(safe)), None, length=squarings)
+    level = log_norms[-2:] / 2.0 ** jnp.arange(squarings - 1, squarings + 1)
+    return jnp.where(n0 > 0, jnp.exp(2.0 * level[1] - level[0]), 0.0)
+
+
+def make_reservoir(key: jax.Array, n_inputs: int, arch: Architecture = Architecture()) -> Reservoir:
+    """Draws one reservoir: W ~ N(0, 1) rescaled to unit spectral radius; sparse +-w W_in."""
+    k_w, k_connect, k_sign = jax.random.split(key, 3)
+    n = arch.n_neurons
+    w = jax.random.normal(k_w, (n, n), jnp.float32)
+    rho = spectral_radius(w)
+    connect = jax.random.bernoulli(k_connect, arch.input_fraction, (n, n_inputs + 1))
+    sign = jnp.where(jax.random.bernoulli(k_sign, 0.5, (n, n_inputs + 1)), 1.0, -1.0)
+    w_in = jnp.where(connect, sign * arch.input_weight, 0.0).astype(jnp.float32)
+    return Reservoir(w_in=w_in, w_unit=(w / rho).astype(jnp.float32))
+
+
+def recurrent_weights(res: Reservoir, hyper: Hyperparameters) -> jax.Array:
+    """W of the network: the unit-radius matrix times the spectral radius."""
+    return res.w_unit * jnp.asarray(hyper.spectral_radius, jnp.float32)
+
+
+def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
+            x0: jax.Array | None = None, unroll: int = 8) -> tuple[jax.Array, jax.Array]:
+    """States of the reservoir driven by ``inputs`` (T, n_inputs).
+
+    Returns:
+      (states (T, N) float32, last state (N,)): pass the last state as ``x0`` of the next
+      chunk to harvest a long sequence in pieces (the result equals one pass).
+    """
+    n = res.w_unit.shape[0]
+    x0 = jnp.zeros((n,), jnp.float32) if x0 is None else x0
+    u = inputs.astype(jnp.float32)
+    scale = jnp.asarray(hyper.input_scaling, jnp.float32)
+    drive = scale * (jnp.matmul(u, res.w_in[:, :-1].T, precision=HIGHEST)
+                     + jnp.asarray(hyper.bias_input, jnp.float32) * res.w_in[:, -1])
+    w_t = recurrent_weights(res, hyper).T
+    a = jnp.asarray(hyper.leak_rate, jnp.float32)
+
+    def step(x, d):
+        x = (1.0 - a) * x + a * jnp.tanh(d + jnp.matmul(x, w_t, precision=HIGHEST))
+        return x, x
+
+    last, states = jax.lax.scan(step, x0, drive, unroll=unroll)
+    return states, last
