@@ -23,7 +23,6 @@ import jax
 import mujoco
 
 import mjcf
-from mjcf import constants as C
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
 from sim.params import world_params

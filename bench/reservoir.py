@@ -54,13 +54,16 @@ def fisher_targets(classes: np.ndarray, n_outputs: int) -> np.ndarray:
 
 
 def reservoirpy_loop(inputs, classes, n_classes, folds, seeds, matrices=None):
-    """The plain reservoirpy loop; returns (test predictions (S, T), seconds)."""
+    """The plain reservoirpy loop; returns (test predictions (S, T), seconds).
+
+    The training errors are computed too (as rcnav does), not returned."""
     from reservoirpy import mat_gen
     from reservoirpy.nodes import Reservoir, Ridge
 
     bounds = R.fold_bounds(len(classes), folds)
     u = inputs.astype(np.float64)
     predictions = np.zeros((seeds, len(classes)), np.int64)
+    train_errors = []
     start = time.perf_counter()
     for s in range(seeds):
         if matrices is None:
@@ -75,7 +78,7 @@ def reservoirpy_loop(inputs, classes, n_classes, folds, seeds, matrices=None):
             ridge.fit(states[train], fisher_targets(classes[train], n_classes))
             out = ridge.run(states)
             predictions[s, a:b] = np.argmax(out[a:b], axis=1)
-            _train_error = np.mean(np.argmax(out[train], axis=1) != classes[train])
+            train_errors.append(np.mean(np.argmax(out[train], axis=1) != classes[train]))
     return predictions, time.perf_counter() - start
 
 

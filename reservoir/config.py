@@ -62,7 +62,7 @@ def validate_hyperparameters(h: Hyperparameters) -> Hyperparameters:
         if high is not None:
             bad |= v > high
         if bad.any():
-            raise ReservoirConfigError(f"{name} = {v[bad].ravel()[0]!r}: {rule}")
+            raise ReservoirConfigError(f"{name} = {float(v[bad].ravel()[0])!r}: {rule}")
     return h
 
 

@@ -82,7 +82,7 @@ def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
     u = inputs.astype(jnp.float32)
     scale = jnp.asarray(hyper.input_scaling, jnp.float32)
     drive = scale * (jnp.matmul(u, res.w_in[:, :-1].T, precision=HIGHEST)
-                     + jnp.asarray(hyper.bias_input, jnp.float32) * res.w_in[:, -1])
+                     + jnp.asarray(hyper.bias_input, jnp.float32) * res.w_in[None, :, -1])
     w_t = recurrent_weights(res, hyper).T
     a = jnp.asarray(hyper.leak_rate, jnp.float32)
 

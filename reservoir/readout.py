@@ -6,10 +6,12 @@ diagonal), and float32 sums of its products are not even positive semi-definite 
 scale (eigenvalues of -4e-6 of the mean diagonal were seen). So the float32 states are
 promoted to float64, where their products are exact, and every sum and the solve are
 float64 (callers trace these functions under ``jax.enable_x64(True)``; see
-``crossval``). A jitter of ``JITTER`` times the mean diagonal keeps a singular Gram
-matrix (fewer training samples than features, a neuron that never moves) factorable:
-rounding in a float64 Cholesky factorisation of a 401 x 401 matrix reaches about 2e-11
-of it. The tests compare predictions with ``numpy.linalg.lstsq``.
+``crossval``). The solve is a Cholesky factorisation with a jitter of ``JITTER`` times
+the mean diagonal (against smallest eigenvalues near 1e-6 of it, this moves
+predictions by about 1e-7 relative); a singular Gram matrix (fewer training samples
+than features, a neuron that never moves) makes that factorisation fail, and it is
+then redone with ``FALLBACK_JITTER``. The tests compare predictions with
+``numpy.linalg.lstsq``.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-JITTER = 1e-9
+JITTER = 1e-13          # times the mean diagonal, always added
+FALLBACK_JITTER = 1e-8  # when the factorisation with JITTER fails (a singular Gram matrix)
 
 
 class Task(NamedTuple):
@@ -96,9 +99,14 @@ def solve_readout(gram: jax.Array, cross: jax.Array, ridge) -> jax.Array:
     """W_out (N + 1, n_outputs) minimising ||Z W - Y||^2 + ridge ||W without bias row||^2."""
     size = gram.shape[-1]
     scale = jnp.trace(gram) / size
-    penalty = jnp.asarray(ridge, jnp.float64) * jnp.ones(size).at[-1].set(0.0) + JITTER * scale
-    factor = jax.scipy.linalg.cho_factor(gram + jnp.diag(penalty))
-    return jax.scipy.linalg.cho_solve(factor, cross)
+    penalty = jnp.diag(jnp.asarray(ridge, jnp.float64) * jnp.ones(size).at[-1].set(0.0))
+
+    def solve(jitter):
+        factor = jax.scipy.linalg.cho_factor(gram + penalty + jitter * scale * jnp.eye(size))
+        return jax.scipy.linalg.cho_solve(factor, cross)
+
+    w = solve(JITTER)
+    return jax.lax.cond(jnp.all(jnp.isfinite(w)), lambda: w, lambda: solve(FALLBACK_JITTER))
 
 
 def fit_folds(stats: FoldStatistics, ridge) -> jax.Array:
