@@ -121,6 +121,59 @@ def cmd_export_world(args) -> int:
     return 0
 
 
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers") from None
+
+
+def _host_devices() -> None:
+    """One XLA CPU device per core (reservoirs are split over devices), unless set already."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={os.cpu_count() or 1}".strip()
+
+
+def cmd_train(args) -> int:
+    _host_devices()
+    from analysis.train import TrainConfig, load_task_data, train, write_results
+
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.overwrite:
+        raise UserError(f"--out {args.out!r}: exists and is not empty; pass --overwrite to replace its results")
+    config = TrainConfig(task=args.task, seeds=args.seeds, folds=args.folds, key=args.key,
+                         neurons=args.neurons, spectral_radius=args.spectral_radius,
+                         input_scaling=args.input_scaling, leak_rate=args.leak_rate,
+                         bias_input=args.bias_input, ridge=args.ridge, chunk=args.chunk).validate()
+    from tqdm import tqdm
+
+    data = load_task_data(args.data, config.task)
+    n = len(data.classes)
+    passes = 1 if n <= config.chunk else 2
+    with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
+              desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
+        grid, confusion, reject = train(data, config, progress=bar.update)
+    summary = write_results(out, args.data, config, grid, confusion, reject)
+    for row in summary:
+        point = ", ".join(f"{k}={row[k]:g}" for k in ("spectral_radius", "input_scaling", "leak_rate",
+                                                     "bias_input", "ridge"))
+        print(f"{point}: train error {row['train_error_mean']:.4f} +- {row['train_error_std']:.4f}, "
+              f"test error {row['test_error_mean']:.4f} +- {row['test_error_std']:.4f}")
+    print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz")
+    return 0
+
+
+def cmd_import(args) -> int:
+    from analysis.import_data import import_arrays
+
+    path = import_arrays(args.source, args.out, inputs_key=args.inputs_key, event_key=args.event_key,
+                         location_key=args.location_key, label_base=args.label_base,
+                         overwrite=args.overwrite)
+    print(f"wrote {path}")
+    return 0
+
+
 def _check_new(path: str, overwrite: bool) -> None:
     if os.path.exists(path) and not overwrite:
         raise UserError(f"--out {path!r}: exists; pass --overwrite to replace it")
@@ -151,6 +204,33 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(run=cmd_generate)
 
+    t = sub.add_parser("train", help="cross-validate reservoirs on a store (events or location)")
+    t.add_argument("--data", required=True, help="a store with resampled inputs and labels")
+    t.add_argument("--task", choices=("events", "location"), required=True)
+    t.add_argument("--seeds", type=_positive_int, default=30, help="random reservoirs (default 30)")
+    t.add_argument("--folds", type=int, default=3, help="contiguous cross-validation folds (>= 2)")
+    t.add_argument("--key", type=_nonneg_int, default=0, help="PRNG key of the reservoirs")
+    t.add_argument("--neurons", type=_positive_int, default=400)
+    for name, default in (("spectral-radius", "0.95"), ("input-scaling", "1"), ("leak-rate", "1"),
+                          ("bias-input", "0"), ("ridge", "0")):
+        t.add_argument(f"--{name}", type=_floats, default=_floats(default),
+                       help=f"value or comma-separated grid (default {default})")
+    t.add_argument("--chunk", type=_positive_int, default=4096, help="samples harvested at once")
+    t.add_argument("--out", required=True, help="output folder")
+    t.add_argument("--overwrite", action="store_true")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(run=cmd_train)
+
+    i = sub.add_parser("import", help="NumPy .npz or MATLAB .mat arrays -> a store rcnav train reads")
+    i.add_argument("source")
+    i.add_argument("--out", required=True, help="output store (NAME.zarr)")
+    i.add_argument("--inputs-key", default="inputs")
+    i.add_argument("--event-key", default="event")
+    i.add_argument("--location-key", default="location")
+    i.add_argument("--label-base", type=int, default=0, help="1 for 1-based (MATLAB) labels")
+    i.add_argument("--overwrite", action="store_true")
+    i.set_defaults(run=cmd_import)
+
     w = sub.add_parser("worlds", help="list the shipped worlds")
     w.set_defaults(run=cmd_worlds)
 
@@ -174,10 +254,12 @@ def main(argv: list[str] | None = None) -> int:
     from sim.backend_c import PhysicsError
     from sim.config import ConfigError
     from sim.store import StoreError
+    from analysis.import_data import ImportError_
+    from analysis.train import TrainError
 
     try:
         return args.run(args)
-    except (UserError, SpecError, ConfigError, StoreError, PhysicsError) as exc:
+    except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_) as exc:
         print(f"rcnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

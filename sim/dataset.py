@@ -24,7 +24,7 @@ class Dataset:
         return self.arrays[name]
 
     def __len__(self) -> int:
-        return len(self.arrays["pose"])
+        return len(next(iter(self.arrays.values())))
 
     def to_xarray(self):
         """The same data as an ``xarray.Dataset`` with named dimensions."""
@@ -77,8 +77,8 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
         except Exception as exc:
             raise StoreError(f"store {str(path)!r}: array {key} cannot be read ({type(exc).__name__}: "
                              f"{exc}); the store is corrupt") from None
-    if "pose" not in arrays:
-        raise StoreError(f"store {str(path)!r}: group {group!r} has no 'pose' array")
+    if "pose" not in arrays and "inputs" not in arrays:
+        raise StoreError(f"store {str(path)!r}: group {group!r} has neither 'pose' nor 'inputs'")
     if group == "full" and "inputs" not in arrays:
         from .readings import reservoir_inputs
         arrays = {"inputs": reservoir_inputs(np, arrays["distance"], arrays["colour"], arrays["steering"]),

@@ -272,3 +272,42 @@ class StoreWriter:
         """Releases the lock, leaving the committed part as it is."""
         if not self._lock_file.closed:
             self._unlock()
+
+
+LABELS = ("event", "location")
+
+
+def write_label_store(path: str | Path, inputs: np.ndarray, labels: dict[str, np.ndarray],
+                      attrs: dict[str, Any], overwrite: bool = False) -> Path:
+    """A store holding only reservoir inputs and labels (``resampled`` group, factor 1).
+
+    For data from other simulators or real robots (``rcnav import``): the same layout,
+    codecs and commit marker as a rollout store, so ``open_dataset`` and ``rcnav train``
+    read it unchanged. The store is built in a temporary folder next to ``path`` and
+    moved into place at the end: an existing store is never left half replaced.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise StoreExistsError(f"output {str(path)!r}: exists; pass --overwrite to replace it")
+    n = len(inputs)
+    tmp = path.with_name(path.name + ".partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    root = zarr.open_group(zarr.storage.LocalStore(tmp), mode="a", zarr_format=3)
+    root.attrs["rcnav"] = {**attrs, "schema_version": SCHEMA_VERSION, "steps": n, "resample_factor": 1,
+                           "chunk_steps": n, "full_rate": False}
+    group = root.create_group("resampled")
+    chunk = min(n, 65536)
+    arrays = {"inputs": np.asarray(inputs, np.float32), **{k: v for k, v in labels.items()}}
+    for name, data in arrays.items():
+        dtype = ARRAYS[name][1]
+        group.create_array(name, shape=data.shape, chunks=(chunk,) + data.shape[1:], dtype=dtype,
+                           fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
+                           dimension_names=("time",) + ARRAYS[name][2])[:] = data.astype(dtype)
+    _write_json_atomic(tmp / MARKER, {"committed_steps": n, "steps": n, "chunk_steps": n, "complete": True,
+                                      "schema_version": SCHEMA_VERSION, "physics_resets": []})
+    if path.exists():
+        shutil.rmtree(path)
+    os.replace(tmp, path)
+    return path

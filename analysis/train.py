@@ -1,0 +1,189 @@
+"""Training reservoirs on a store: ``rcnav train``.
+
+The store's ``resampled`` inputs feed S reservoirs from one key; the labels of the task
+(``event`` for ``events``, ``location`` for ``location``) are cross-validated over k
+contiguous folds. Written to the output folder:
+
+- ``errors.csv``: one row per (grid point, seed, fold, split): the error and, for events,
+  the error of always answering "no event", hit and false-alarm rates, and the samples;
+- ``summary.json`` / ``summary.csv``: per grid point, mean and standard deviation over
+  seeds of the train and test errors (a seed's error pools its k folds: every sample is
+  tested once), and of the detection rates;
+- ``confusion.npz``: the counts [grid point, seed, fold, train/test, true, predicted].
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+TASKS = {"events": "event", "location": "location"}
+
+
+class TrainError(ValueError):
+    """Bad input to training; the message names the option or store and the value."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    task: str = "events"
+    seeds: int = 30
+    folds: int = 3
+    key: int = 0                         # the reservoirs come from jax.random.PRNGKey(key)
+    neurons: int = 400
+    spectral_radius: tuple[float, ...] = (0.95,)
+    input_scaling: tuple[float, ...] = (1.0,)
+    leak_rate: tuple[float, ...] = (1.0,)
+    bias_input: tuple[float, ...] = (0.0,)
+    ridge: tuple[float, ...] = (0.0,)
+    chunk: int = 4096
+
+    def validate(self) -> "TrainConfig":
+        if self.task not in TASKS:
+            raise TrainError(f"task = {self.task!r}: must be one of {', '.join(TASKS)}")
+        if self.seeds < 1:
+            raise TrainError(f"seeds = {self.seeds}: must be >= 1")
+        if self.folds < 2:
+            raise TrainError(f"folds = {self.folds}: must be >= 2")
+        if self.chunk < 1:
+            raise TrainError(f"chunk = {self.chunk}: must be >= 1")
+        self.architecture()
+        self.grid()
+        return self
+
+    def architecture(self):
+        import reservoir as R
+        try:
+            return R.validate_architecture(R.Architecture(n_neurons=self.neurons))
+        except R.ReservoirConfigError as exc:
+            raise TrainError(str(exc)) from None
+
+    def grid(self):
+        """The hyperparameter grid (outer product of the value lists)."""
+        import reservoir as R
+        try:
+            return R.hyperparameter_grid(spectral_radius=self.spectral_radius, input_scaling=self.input_scaling,
+                                         leak_rate=self.leak_rate, bias_input=self.bias_input, ridge=self.ridge)
+        except R.ReservoirConfigError as exc:
+            raise TrainError(str(exc)) from None
+
+
+class TaskData(NamedTuple):
+    inputs: np.ndarray     # (T, n_inputs) float32
+    classes: np.ndarray    # (T,) int, -1 = unknown
+    n_classes: int
+    reject: bool           # events: class 0 is "no event"
+
+
+def load_task_data(store: str | Path, task: str) -> TaskData:
+    """The inputs and the labels of ``task`` in a store, checked."""
+    from sim.dataset import open_dataset
+
+    data = open_dataset(store)
+    label = TASKS[task]
+    if "inputs" not in data.arrays:
+        raise TrainError(f"store {str(store)!r}: has no 'inputs' array")
+    if label not in data.arrays:
+        raise TrainError(f"store {str(store)!r}: has no {label!r} labels, so it cannot train task {task!r}")
+    classes = np.asarray(data[label]).astype(np.int64)
+    if task == "events":
+        n_classes = int(data.attrs.get("n_events", max(int(classes.max(initial=0)), 0))) + 1
+        if n_classes < 2:
+            raise TrainError(f"store {str(store)!r}: its world has no events, so it cannot train task 'events'")
+        low = 0
+    else:
+        n_classes = int(data.attrs.get("n_locations", int(classes.max(initial=-1)) + 1))
+        if n_classes < 2:
+            raise TrainError(f"store {str(store)!r}: fewer than 2 locations, so it cannot train task 'location'")
+        low = -1
+    bad = (classes < low) | (classes >= n_classes)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise TrainError(f"store {str(store)!r}: {label}[{i}] = {classes[i]}: out of range "
+                         f"[{low}, {n_classes - 1}]")
+    return TaskData(np.asarray(data["inputs"], np.float32), classes, n_classes, task == "events")
+
+
+def train(data: TaskData, config: TrainConfig, progress=None):
+    """Cross-validates ``config.seeds`` reservoirs; returns (grid, confusion, reject)."""
+    import jax
+
+    import reservoir as R
+
+    config.validate()
+    inputs, classes, n_classes, reject = data
+    arch, grid = config.architecture(), config.grid()
+    reservoirs = R.make_reservoirs(jax.random.PRNGKey(config.key), config.seeds, inputs.shape[1], arch)
+    confusion, _ = R.cross_validate(reservoirs, grid, inputs, classes, R.Task(n_classes, reject),
+                                    config.folds, chunk=config.chunk, progress=progress)
+    return grid, confusion, reject
+
+
+def _grid_rows(grid) -> list[dict]:
+    fields = grid._fields
+    return [{f: float(f"{np.asarray(getattr(grid, f))[i]:.7g}") for f in fields}   # float32 -> as typed
+            for i in range(len(np.asarray(grid.spectral_radius)))]
+
+
+def summarise(grid, confusion: np.ndarray, reject: bool) -> tuple[list[dict], list[dict]]:
+    """(per-fold rows, per-grid-point summary rows)."""
+    from reservoir.metrics import rates
+
+    points = _grid_rows(grid)
+    per_fold = rates(confusion, reject)                        # (H, S, k, 2)
+    pooled = rates(confusion.sum(axis=2), reject)              # (H, S, 2)
+    samples = confusion.sum(axis=(-2, -1))
+    rows = []
+    h, s, k, _ = samples.shape
+    for i in range(h):
+        for seed in range(s):
+            for fold in range(k):
+                for split, name in enumerate(("train", "test")):
+                    row = {**points[i], "seed": seed, "fold": fold, "split": name,
+                           "samples": int(samples[i, seed, fold, split])}
+                    row.update({m: float(v[i, seed, fold, split]) for m, v in per_fold.items()})
+                    rows.append(row)
+    summary = []
+    for i in range(h):
+        row = {**points[i], "seeds": s, "folds": k}
+        for m, v in pooled.items():
+            for split, name in enumerate(("train", "test")):
+                row[f"{name}_{m}_mean"] = float(np.nanmean(v[i, :, split]))
+                row[f"{name}_{m}_std"] = float(np.nanstd(v[i, :, split]))
+        summary.append(row)
+    return rows, summary
+
+
+def _csv(rows: list[dict]) -> str:
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return out.getvalue()
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def write_results(out: str | Path, store: str | Path, config: TrainConfig, grid, confusion, reject) -> list[dict]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, summary = summarise(grid, confusion, reject)
+    _write_atomic(out / "errors.csv", _csv(rows).encode())
+    _write_atomic(out / "summary.csv", _csv(summary).encode())
+    meta = {"store": str(store), "config": dataclasses.asdict(config), "summary": summary}
+    _write_atomic(out / "summary.json", json.dumps(meta, indent=1).encode())
+    buf = io.BytesIO()
+    np.savez_compressed(buf, confusion=confusion)
+    _write_atomic(out / "confusion.npz", buf.getvalue())
+    return summary
