@@ -24,6 +24,10 @@ from pathlib import Path
 
 # this script's folder comes first on sys.path, and its name would shadow the package
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+# one XLA CPU device per core, as `rcnav train` sets up (reservoirs are split over devices)
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -93,16 +97,62 @@ def rcnav_run(inputs, classes, n_classes, folds, seeds, key):
     return res, confusion, readouts, t1 - t0, t2 - t1
 
 
+def long_child(store: str, n: int, seeds: int, chunk: int) -> None:
+    """One long training in this (fresh) process; prints seconds and peak resident memory."""
+    import json
+    import resource
+
+    data = open_dataset(store)
+    reps = -(-n // len(data))
+    inputs = np.tile(data["inputs"], (reps, 1))[:n]
+    classes = np.tile(data["location"].astype(np.int64), reps)[:n]
+    n_classes = int(data.attrs["n_locations"])
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    res = R.make_reservoirs(jax.random.PRNGKey(0), seeds, inputs.shape[1])
+    start = time.perf_counter()
+    confusion, _ = R.cross_validate(res, R.Hyperparameters(), inputs, classes, R.Task(n_classes, False), 3,
+                                    chunk=chunk)
+    seconds = time.perf_counter() - start
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    error = R.rates(confusion[0].sum(1), detection=False)["error"][:, 1].mean()
+    print(json.dumps({"seconds": seconds, "peak_mb": peak / 1024, "data_mb": (inputs.nbytes + classes.nbytes) / 2**20,
+                      "before_mb": base / 1024, "test_error": float(error)}))
+
+
+def long_rows(store: str, sizes: list[int], seeds: int, chunk: int) -> list[str]:
+    """Each size in its own process, so that each peak memory is its own."""
+    import json
+    import subprocess
+
+    rows = ["", f"long data (the store tiled), {seeds} seeds x 3 folds, chunks of {chunk} samples, two passes:", "",
+            "| samples | seconds | samples/s | peak RSS MB | of which the data MB |", "|---:|---:|---:|---:|---:|"]
+    for n in sizes:
+        out = subprocess.run([sys.executable, __file__, "--long-child", store, str(n), str(seeds), str(chunk)],
+                             check=True, capture_output=True, text=True).stdout
+        r = json.loads(out.strip().splitlines()[-1])
+        rows.append(f"| {n:,} | {r['seconds']:.1f} | {n / r['seconds']:,.0f} | {r['peak_mb']:.0f} | {r['data_mb']:.0f} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
 def main() -> None:
+    if len(sys.argv) == 6 and sys.argv[1] == "--long-child":
+        long_child(sys.argv[2], *(int(v) for v in sys.argv[3:]))
+        return
     parser = argparse.ArgumentParser()
     parser.add_argument("--data")
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--folds", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=3, help="rcnav timings: best of")
     parser.add_argument("--skip-reservoirpy", action="store_true")
+    parser.add_argument("--long", nargs="*", type=int, default=[],
+                        help="also train on the data tiled to these sample counts (e.g. 100000 1000000)")
+    parser.add_argument("--long-seeds", type=int, default=30)
+    parser.add_argument("--long-chunk", type=int, default=4096)
     parser.add_argument("--out")
     args = parser.parse_args()
-    data = open_dataset(args.data or paper_scale_store())
+    store = str(args.data or paper_scale_store())
+    data = open_dataset(store)
     inputs, classes = data["inputs"], data["location"].astype(np.int64)
     n_classes = int(data.attrs.get("n_locations", classes.max() + 1))
     device = jax.devices()[0].device_kind
@@ -146,6 +196,8 @@ def main() -> None:
         lines.append(f"| {name} | {b} | {c} | {total:.3f} | {err} |")
     if len(rows) > 1:
         lines += ["", f"speed-up, end to end: {rows[1][3] / rows[0][3]:.1f}x; {agreement}"]
+    if args.long:
+        lines += long_rows(store, args.long, args.long_seeds, args.long_chunk)
     text = "\n".join(lines)
     print(text)
     if args.out:
