@@ -6,12 +6,13 @@ counts and error rates out.
 
 from .config import (Architecture, Hyperparameters, ReservoirConfigError, hyperparameter_grid,
                      validate_architecture, validate_hyperparameters)
-from .crossval import as_grid, cross_validate, fold_bounds, make_reservoirs
+from .crossval import (as_grid, cross_validate, cv_predictions, fit_readouts, fold_bounds, make_reservoirs, predict,
+)
 from .metrics import rates
 from .network import Reservoir, harvest, make_reservoir, recurrent_weights, spectral_radius
 from .readout import Task, fisher_relabel, winner_take_all
 
 __all__ = ["Architecture", "Hyperparameters", "ReservoirConfigError", "Reservoir", "Task",
-           "as_grid", "cross_validate", "fold_bounds", "fisher_relabel", "harvest",
+           "as_grid", "cross_validate", "fit_readouts", "fold_bounds", "predict", "cv_predictions", "fisher_relabel", "harvest",
            "hyperparameter_grid", "make_reservoir", "make_reservoirs", "rates", "recurrent_weights",
            "spectral_radius", "validate_architecture", "validate_hyperparameters", "winner_take_all"]

@@ -27,7 +27,8 @@ from jax.sharding import Mesh, PartitionSpec as P
 
 from .config import Architecture, Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .network import Reservoir, harvest, make_reservoir
-from .readout import FoldStatistics, Task, add_statistics, block_confusion, block_statistics, fit_folds
+from .readout import (FoldStatistics, Task, add_statistics, block_confusion, block_statistics, fit_folds,
+                      fit_sums)
 
 DEFAULT_CHUNK = 4096
 
@@ -216,3 +217,64 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
             if progress:
                 progress(m)
         return done(confusion, readouts)
+
+
+@partial(jax.jit, static_argnames=("task", "vectorize"))
+def _fit_all(res, hyper, u, classes, task, vectorize):
+    def one(r):
+        states, _ = harvest(r, hyper, u)
+        return fit_sums(block_statistics(states, classes, task), hyper.ridge)
+    return _each(one, res, vectorize)
+
+
+def fit_readouts(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, classes: np.ndarray,
+                 task: Task) -> np.ndarray:
+    """One readout per reservoir trained on all samples (no held-out fold): (S, N + 1, n_outputs).
+
+    ``hyper`` is one point (scalars). For data that fits in memory; the kidnapping test
+    trains this way on a whole dataset and tests on fresh trajectories.
+    """
+    validate_hyperparameters(hyper)
+    h = Hyperparameters(*(jnp.float32(v) for v in hyper))
+    with jax.enable_x64(True):
+        return np.asarray(_fit_all(reservoirs, h, jnp.asarray(inputs, jnp.float32),
+                                   jnp.asarray(np.asarray(classes), jnp.int32), task, default_vectorize()))
+
+
+@partial(jax.jit, static_argnames=("task", "vectorize"))
+def _predict(res, hyper, u, readouts, task, vectorize):
+    from .readout import winner_take_all
+
+    def one(rw):
+        r, w = rw
+        states, _ = harvest(r, hyper, u)
+        z = jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
+        out = z @ w
+        return out.astype(jnp.float32), winner_take_all(out, task)
+    return _each(one, (res, readouts), vectorize)
+
+
+def predict(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, readouts: np.ndarray,
+            task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """Outputs (S, T, n_outputs) and winner-take-all classes (S, T) of S reservoirs, each with
+    its readout (S, N + 1, n_outputs), driven from the zero state by ``inputs``."""
+    validate_hyperparameters(hyper)
+    h = Hyperparameters(*(jnp.float32(v) for v in hyper))
+    with jax.enable_x64(True):
+        out, cls = _predict(reservoirs, h, jnp.asarray(inputs, jnp.float32), jnp.asarray(readouts), task,
+                            default_vectorize())
+    return np.asarray(out), np.asarray(cls)
+
+
+def cv_predictions(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, readouts: np.ndarray,
+                     task: Task, n_folds: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-validated outputs and classes (S, T, ...): each sample scored by the readout of
+    its own fold (trained without it); ``readouts`` (S, k, N + 1, n_outputs) from
+    :func:`cross_validate` at this hyperparameter point."""
+    bounds = fold_bounds(len(inputs), n_folds)
+    outs, classes = [], []
+    for k in range(n_folds):
+        out, cls = predict(reservoirs, hyper, inputs, readouts[:, k], task)
+        outs.append(out[:, bounds[k]:bounds[k + 1]])
+        classes.append(cls[:, bounds[k]:bounds[k + 1]])
+    return np.concatenate(outs, axis=1), np.concatenate(classes, axis=1)

@@ -109,21 +109,24 @@ def solve_readout(gram: jax.Array, cross: jax.Array, ridge) -> jax.Array:
     return jax.lax.cond(jnp.all(jnp.isfinite(w)), lambda: w, lambda: solve(FALLBACK_JITTER))
 
 
+def fit_sums(stats: FoldStatistics, ridge) -> jax.Array:
+    """The readout (N + 1, n_outputs) from the sums of its training samples.
+
+    The fisher targets use the class counts of those samples and enter the normal
+    equations linearly: Z^T Y_fish = q sum(z) + (p - q) Z^T 1_class.
+    """
+    p, q = fisher_values(stats.n_plus, stats.n)
+    cross = stats.gram[:, -1:] * q[None, :] + stats.positives * (p - q)[None, :]
+    return solve_readout(stats.gram, cross, ridge)
+
+
 def fit_folds(stats: FoldStatistics, ridge) -> jax.Array:
     """The readout of every fold, trained on the other folds: (k, N + 1, n_outputs).
 
-    Training sums are totals minus the held-out fold; the fisher targets use the class
-    counts of the training samples, and enter the normal equations linearly:
-    Z^T Y_fish = q sum(z) + (p - q) Z^T 1_class.
+    Training sums are the totals minus the held-out fold.
     """
     def one(k):
-        gram = stats.gram.sum(0) - stats.gram[k]
-        positives = stats.positives.sum(0) - stats.positives[k]
-        n_plus = stats.n_plus.sum(0) - stats.n_plus[k]
-        n = stats.n.sum() - stats.n[k]
-        p, q = fisher_values(n_plus, n)
-        cross = gram[:, -1:] * q[None, :] + positives * (p - q)[None, :]
-        return solve_readout(gram, cross, ridge)
+        return fit_sums(jax.tree.map(lambda x: x.sum(0) - x[k], stats), ridge)
 
     return jax.lax.map(one, jnp.arange(stats.gram.shape[0]))
 

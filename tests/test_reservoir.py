@@ -301,3 +301,21 @@ def test_reservoirpy_peer(reservoirs):
         assert np.abs(our_out - peer_out).max() < 3e-3 * np.abs(peer_out).max()
         agree = (np.argmax(our_out[a:b], 1) == np.argmax(peer_out[a:b], 1)).mean()
         assert agree > 0.99
+
+
+def test_predictions_match_the_confusion_counts(reservoirs):
+    """Per-sample test predictions (each sample by its own fold's readout) count up to the
+    test half of the confusion; a readout fitted on everything scores its own data better."""
+    n, task = 900, R.Task(4, reject=True)
+    u = smooth_inputs(n, seed=10)
+    classes = classes_from(u, task.n_classes)
+    res = jax.tree.map(lambda x: x[:2], reservoirs)
+    conf, readouts = R.cross_validate(res, R.Hyperparameters(), u, classes, task, 3)
+    _, predicted = R.cv_predictions(res, R.Hyperparameters(), u, readouts[0], task, 3)
+    for s in range(2):
+        counts = np.zeros((task.n_classes,) * 2, np.int64)
+        np.add.at(counts, (classes, predicted[s]), 1)
+        assert np.abs(counts - conf[0, s, :, 1].sum(0)).sum() <= 2
+    full = R.fit_readouts(res, R.Hyperparameters(), u, classes, task)
+    _, own = R.predict(res, R.Hyperparameters(), u, full, task)
+    assert (own != classes[None]).mean() <= (predicted != classes[None]).mean()
