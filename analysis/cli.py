@@ -164,6 +164,23 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    _host_devices()
+    from analysis.experiments import PAPER_SCALE, QUICK_SCALE
+    from analysis.reproduce import reproduce
+
+    if args.trajectories < 1:
+        raise UserError(f"--trajectories {args.trajectories}: must be >= 1")
+    tables = reproduce(args.out, QUICK_SCALE if args.quick else PAPER_SCALE, trajectories=args.trajectories,
+                       seeds=args.seeds, progress=not args.quiet)
+    print(Path(args.out, "table1.md").read_text())
+    missed = [name for name, ok, _ in tables["targets"] if not ok]
+    print(f"targets met: {len(tables['targets']) - len(missed)} of {len(tables['targets'])}"
+          + (f" (not met: {'; '.join(missed)})" if missed else ""))
+    print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, figure3-5 PNGs")
+    return 0
+
+
 def cmd_import(args) -> int:
     from analysis.import_data import import_arrays
 
@@ -220,6 +237,14 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--overwrite", action="store_true")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=cmd_train)
+
+    r = sub.add_parser("reproduce", help="the paper end to end: datasets, Table 1, figures 3-5, report")
+    r.add_argument("--out", required=True, help="output folder (datasets under DIR/data are reused)")
+    r.add_argument("--quick", action="store_true", help="the same pipeline at a smaller scale")
+    r.add_argument("--trajectories", type=int, default=1, help="trajectory seeds per experiment")
+    r.add_argument("--seeds", type=_positive_int, help="reservoirs per experiment (default 30; quick 5)")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(run=cmd_reproduce)
 
     i = sub.add_parser("import", help="NumPy .npz or MATLAB .mat arrays -> a store rcnav train reads")
     i.add_argument("source")

@@ -6,8 +6,8 @@ counts and error rates out.
 
 from .config import (Architecture, Hyperparameters, ReservoirConfigError, hyperparameter_grid,
                      validate_architecture, validate_hyperparameters)
-from .crossval import (as_grid, cross_validate, cv_predictions, fit_readouts, fold_bounds, make_reservoirs, predict,
-)
+from .crossval import (as_grid, cross_validate, cv_predictions, fit_readouts, fold_bounds, make_reservoirs,
+                       predict)
 from .metrics import rates
 from .network import Reservoir, harvest, make_reservoir, recurrent_weights, spectral_radius
 from .readout import Task, fisher_relabel, winner_take_all

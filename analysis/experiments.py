@@ -1,0 +1,74 @@
+"""The paper's experiments as configs (Table 1, sec. 4-5), the kidnapping test and the ablation.
+
+``PAPER_*`` are the figures of Table 1 (fractions). Steps are control steps before the
+resampling by 100 (Table 1 lists the samples after it: 1200, 1200, 1800, 1200, 3600).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Experiment:
+    id: int
+    world: str
+    steps: int
+    task: str            # "events" or "location"
+    folds: int
+    paper_train: float
+    paper_test: float
+    dynamic: bool        # dynamic objects in the world
+
+    @property
+    def name(self) -> str:
+        return f"exp{self.id}"
+
+
+EXPERIMENTS = (
+    Experiment(1, "corridor", 120_000, "events", 3, 0.006, 0.010, False),
+    Experiment(2, "corridor_blink", 120_000, "events", 3, 0.009, 0.042, True),
+    Experiment(3, "maze64", 180_000, "location", 3, 0.029, 0.103, False),
+    Experiment(4, "symmetric29", 120_000, "location", 3, 0.017, 0.124, False),
+    Experiment(5, "maze64_moving", 360_000, "location", 6, 0.109, 0.221, True),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class KidnapTest:
+    """Train on exp. 3's data; on fresh trajectories of its world move the robot between
+    two locations far apart, again and again (the paper: from 54 to 27, once)."""
+    train_experiment: int = 3
+    locations: tuple[int, int] = (27, 54)
+    trajectories: int = 4
+    steps: int = 60_000
+    every: int = 5_000           # control steps between kidnappings (a multiple of 100)
+    first_seed: int = 1000       # trajectory seeds: fresh, not those of the training data
+
+    def kidnaps(self) -> tuple[tuple[int, int], ...]:
+        return tuple((step, self.locations[i % 2])
+                     for i, step in enumerate(range(self.every, self.steps, self.every)))
+
+
+ABLATION_EXPERIMENTS = (3, 4, 5)
+DISTANCE_INPUTS = slice(0, 17)       # the 17 distances of the 35 inputs (then colours, steering)
+
+PAPER_TARGETS = {"kidnap_median_steps": 7, "ablation_points": 0.02, "baseline_factor": 2.0}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scale:
+    """How big a run is: the paper's (default) or ``--quick``."""
+    steps_factor: float = 1.0
+    seeds: int = 30
+    neurons: int = 400
+    kidnap: KidnapTest = KidnapTest()
+
+    def steps(self, e: Experiment) -> int:
+        return max(int(e.steps * self.steps_factor) // 1000 * 1000, 6000)
+
+
+PAPER_SCALE = Scale()
+# a fifth of the data: 240-720 samples, so 100 neurons keep the fits overdetermined as 400 do at
+# the paper's scale
+QUICK_SCALE = Scale(steps_factor=0.2, seeds=5, neurons=100, kidnap=KidnapTest(trajectories=1, steps=20_000))

@@ -1,0 +1,159 @@
+"""Table 1, the ablation table and ``report.md`` of a reproduction."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from pathlib import Path
+
+import numpy as np
+
+from .experiments import PAPER_TARGETS
+
+DEVIATIONS = [
+    "Simulator: MuJoCo (a sphere robot on a planar base, 17 MuJoCo rays, touch sites) instead of the "
+    "authors' own simulator [3]; world sizes, cell size (0.2 m), robot radius 0.1 m, speed 0.2 m/s, "
+    "control period 0.02 s, sensor range 1.5 m and noise (sigma 0.02 on normalised distances) are our "
+    "choices: the paper does not give them.",
+    "Controller: a right-wall follower with a short wall memory, not the paper's learned controller "
+    "(sec. 3); it keeps the robot moving through the whole maze.",
+    "Worlds: the paper's figures are redrawn as text layouts (frozen specs, `rcnav worlds`); the "
+    "64- and 29-point label sets are placed by us; a location label is the geodesically nearest point.",
+    "Events: four directed lines in the corridor world; an event label lasts a fixed number of control "
+    "steps after the crossing (the paper does not say how long).",
+    "Resampling: block means of the readings and majority labels over 100 steps (the paper: "
+    "'resampled by a factor of 100', no method given).",
+    "Time alignment: the state that has seen u(t) classifies sample t (the paper's eq. 1 with the "
+    "index shifted by one).",
+    "Cross-validation: contiguous folds; states harvested once over the whole sequence (the paper "
+    "does not say whether it restarts the reservoir per fold). A seed's error pools its folds.",
+    "Fisher relabelling: class counts of each fold's training samples; a line with no positive "
+    "samples keeps -1.",
+    "Readout: least squares in float64 with a jitter of 1e-13 of the mean diagonal (1e-8 when that "
+    "factorisation fails); the paper gives no regularisation.",
+    "Kidnapping: repeated moves between locations 27 and 54 on fresh trajectories (the paper: once, "
+    "54 to 27); the readout is trained on all of exp. 3's data; recovery counts resampled steps "
+    "from the kidnapping to the first correct prediction.",
+    "Distance-only ablation: the 17 distance inputs; the paper removes colour and actuator inputs "
+    "and reports 'the same performance' without numbers.",
+]
+
+
+def _pct(x) -> str:
+    return "" if x is None or not np.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def _mean_sd(a: np.ndarray) -> str:
+    return f"{100 * np.nanmean(a):.1f} ± {100 * np.nanstd(a):.1f} %"
+
+
+def table1_rows(results) -> list[dict]:
+    rows = []
+    for r in results:
+        e = r.experiment
+        rows.append({
+            "experiment": e.id, "world": e.world, "task": e.task, "folds": e.folds, "samples": r.samples,
+            "train_error_mean": float(np.nanmean(r.train)), "train_error_sd": float(np.nanmean(np.nanstd(r.train, axis=1))),
+            "test_error_mean": float(np.nanmean(r.test)), "test_error_sd": float(np.nanmean(np.nanstd(r.test, axis=1))),
+            "test_error_sd_over_trajectories": float(np.nanstd(np.nanmean(r.test, axis=1))),
+            "paper_train_error": e.paper_train, "paper_test_error": e.paper_test,
+            "baseline_train_error_mean": float(np.nanmean(r.baseline_train)),
+            "baseline_test_error_mean": float(np.nanmean(r.baseline_test)),
+            "baseline_test_error_sd": float(np.nanmean(np.nanstd(r.baseline_test, axis=1))),
+            "no_event_error": r.no_event, "mean_distance_m": r.distance_m,
+        })
+    return rows
+
+
+def table1_markdown(rows: list[dict], trajectories: int, seeds: int) -> str:
+    lines = [f"Table 1 (reproduced): mean ± sd over {seeds} reservoirs"
+             + (f", mean over {trajectories} trajectories (sd over trajectories in the last column)"
+                if trajectories > 1 else ", one trajectory") + ".", "",
+             "| exp. | world | task | samples | train error | test error | paper train | paper test | "
+             "memoryless test error | 'no event' error | mean distance [m] | test sd over trajectories |",
+             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(
+            f"| {r['experiment']} | {r['world']} | {r['task']} | {r['samples']:,} | "
+            f"{100 * r['train_error_mean']:.1f} ± {100 * r['train_error_sd']:.1f} % | "
+            f"{100 * r['test_error_mean']:.1f} ± {100 * r['test_error_sd']:.1f} % | "
+            f"{_pct(r['paper_train_error'])} | {_pct(r['paper_test_error'])} | "
+            f"{100 * r['baseline_test_error_mean']:.1f} ± {100 * r['baseline_test_error_sd']:.1f} % | "
+            f"{_pct(r['no_event_error'])} | "
+            f"{'' if r['mean_distance_m'] is None else format(r['mean_distance_m'], '.3f')} | "
+            f"{_pct(r['test_error_sd_over_trajectories']) if trajectories > 1 else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+def _csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def ablation_markdown(rows: list[dict]) -> str:
+    lines = ["Distance-only ablation (test error, mean ± sd over reservoirs, trajectory 0):", "",
+             "| exp. | all 35 inputs | 17 distances | difference |", "|---:|---:|---:|---:|"]
+    for r in rows:
+        (a, sa), (b, sb) = r["all 35 inputs"], r["17 distances"]
+        lines.append(f"| {r['experiment']} | {100 * a:.1f} ± {100 * sa:.1f} % | {100 * b:.1f} ± {100 * sb:.1f} % "
+                     f"| {100 * (b - a):+.1f} points |")
+    return "\n".join(lines) + "\n"
+
+
+def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
+    out = []
+    for r in rows:
+        out.append((f"exp. {r['experiment']} test error <= paper ({_pct(r['paper_test_error'])})",
+                    r["test_error_mean"] <= r["paper_test_error"], _pct(r["test_error_mean"])))
+        factor = r["baseline_test_error_mean"] / max(r["test_error_mean"], 1e-12)
+        out.append((f"exp. {r['experiment']} memoryless error >= {PAPER_TARGETS['baseline_factor']:g}x reservoir's",
+                    factor >= PAPER_TARGETS["baseline_factor"], f"{factor:.1f}x"))
+    med = kidnap["median"]
+    out.append((f"median kidnapping recovery <= {PAPER_TARGETS['kidnap_median_steps']} resampled steps",
+                med is not None and med <= PAPER_TARGETS["kidnap_median_steps"], f"{med}"))
+    for r in ablation:
+        diff = r["17 distances"][0] - r["all 35 inputs"][0]
+        out.append((f"exp. {r['experiment']} distance-only within 2 points of all inputs",
+                    abs(diff) <= PAPER_TARGETS["ablation_points"], f"{100 * diff:+.1f} points"))
+    return out
+
+
+def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures) -> dict:
+    from sim.generate import versions
+
+    rows = table1_rows(results)
+    (out / "table1.md").write_text(table1_markdown(rows, trajectories, seeds))
+    (out / "table1.csv").write_text(_csv(rows))
+    (out / "ablation.md").write_text(ablation_markdown(ablation))
+    checks = targets(rows, ablation, kidnap)
+    rec = kidnap["recovery"]
+    lines = ["# rcnav reproduction of Antonelo et al., event detection and localization with reservoirs", "",
+             f"Scale: steps x {scale.steps_factor:g} of the paper's, {seeds} reservoirs of {scale.neurons} "
+             "neurons per experiment, "
+             f"{trajectories} trajectory seed(s) per experiment.", "",
+             "## Table 1", "", table1_markdown(rows, trajectories, seeds),
+             "## Targets", "", "| target | met | measured |", "|---|---|---|"]
+    lines += [f"| {name} | {'yes' if ok else '**no**'} | {value} |" for name, ok, value in checks]
+    lines += ["", "## Figures", "",
+              "- Figure 3 (events, exp. 1-2): " + f"![]({Path(figures['figure3']).name})",
+              "- Figure 4 (occupancy grids, exp. 3-5): " + f"![]({Path(figures['figure4']).name})",
+              "- Figure 5 (kidnapping): " + f"![]({Path(figures['figure5']).name})", "",
+              "## Kidnapping", "",
+              f"{kidnap['kidnaps']} kidnappings between locations {kidnap['locations'][0]} and "
+              f"{kidnap['locations'][1]} x {kidnap['seeds']} reservoirs: median "
+              f"{kidnap['median']} resampled steps to the first correct prediction"
+              + (f" (quartiles {np.percentile(rec, 25):g} and {np.percentile(rec, 75):g})" if len(rec) else "")
+              + f"; {kidnap['never']} never recovered before the next kidnapping.", "",
+              "## Distance-only ablation", "", ablation_markdown(ablation),
+              "## Deviations from the paper", ""] + [f"- {d}" for d in DEVIATIONS] + [
+              "", "## Configuration", "", "```", f"{dataclasses.asdict(scale)}",
+              *[f"exp. {r.experiment.id}: {dataclasses.asdict(r.experiment)}" for r in results], "```", "",
+              "## Versions", "", "```", *[f"{k} {v}" for k, v in versions().items()], "```", ""]
+    (out / "report.md").write_text("\n".join(lines))
+    return {"table1": rows, "ablation": ablation, "targets": [list(c) for c in checks],
+            "kidnap": {k: v for k, v in kidnap.items() if k not in ("example", "recovery")},
+            "kidnap_recovery": [int(v) for v in rec]}

@@ -1,0 +1,220 @@
+"""``rcnav reproduce``: every dataset, 30 reservoirs per experiment, Table 1, figures, report.
+
+Steps: (1) generate the datasets of exp. 1-5 (``trajectories`` seeds each) and the
+kidnapping trajectories with the C backend, one process per core (or MJX for large
+batches on a GPU, as ``backend=auto`` picks); (2) cross-validate the paper's reservoir
+and the memoryless baseline (spectral radius 0) on each, in one vmapped program;
+(3) the distance-only ablation on exp. 3-5; (4) the kidnapping test; (5) tables,
+figures and ``report.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .experiments import (ABLATION_EXPERIMENTS, DISTANCE_INPUTS, EXPERIMENTS, PAPER_SCALE, Experiment,
+                          Scale)
+
+PAPER_RADIUS, BASELINE_RADIUS = 0.95, 0.0
+
+
+@dataclasses.dataclass
+class ExperimentResult:
+    experiment: Experiment
+    samples: int
+    train: np.ndarray          # (trajectories, seeds) pooled train error, reservoir
+    test: np.ndarray           # (trajectories, seeds) pooled test error, reservoir
+    baseline_test: np.ndarray  # (trajectories, seeds) memoryless baseline
+    baseline_train: np.ndarray
+    no_event: float | None     # error of always answering "no event" (events)
+    distance_m: float | None   # mean distance predicted point - true position [m] (location)
+    figure_data: dict          # what the figures of this experiment draw (trajectory 0, seed 0)
+
+
+def dataset_path(out: Path, world: str, seed: int) -> Path:
+    return out / "data" / f"{world}_seed{seed}.zarr"
+
+
+def generation_jobs(out: Path, scale: Scale, trajectories: int):
+    from sim.config import RolloutConfig
+
+    jobs = []
+    for e in EXPERIMENTS:
+        for t in range(trajectories):
+            jobs.append((RolloutConfig(world=e.world, steps=scale.steps(e), seed=t, full_rate=False),
+                         dataset_path(out, e.world, t)))
+    k = scale.kidnap
+    for t in range(k.trajectories):
+        seed = k.first_seed + t
+        jobs.append((RolloutConfig(world=EXPERIMENTS[k.train_experiment - 1].world, steps=k.steps, seed=seed,
+                                   full_rate=False, kidnap=k.kidnaps()),
+                     out / "data" / f"kidnap_seed{seed}.zarr"))
+    return jobs
+
+
+def _generate(job) -> str:
+    from sim.generate import generate
+    from sim.store import is_complete
+
+    config, path = job
+    if is_complete(path):          # an earlier run of the same command made it: reuse
+        return str(path)
+    return str(generate(config, path, overwrite=True, progress=False))
+
+
+def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> None:
+    jobs = generation_jobs(out, scale, trajectories)
+    workers = min(len(jobs), os.cpu_count() or 1)
+    # the longest first, so the pool stays busy to the end
+    jobs.sort(key=lambda j: -j[0].steps)
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
+            tqdm(total=sum(j[0].steps for j in jobs), unit="step", unit_scale=True, disable=not progress,
+                 desc="datasets (C MuJoCo)") as bar:
+        futures = [(pool.submit(_generate, j), j[0].steps) for j in jobs]
+        for f, steps in futures:
+            f.result()
+            bar.update(steps)
+
+
+def _task(e: Experiment, data) -> tuple:
+    import reservoir as R
+
+    if e.task == "events":
+        return R.Task(int(data.attrs["n_events"]) + 1, reject=True), np.asarray(data["event"], np.int64)
+    return R.Task(int(data.attrs["n_locations"]), reject=False), np.asarray(data["location"], np.int64)
+
+
+def run_experiment(out: Path, e: Experiment, seeds: int, trajectories: int, arch, key: int = 0) -> ExperimentResult:
+    import jax
+
+    import reservoir as R
+    from mjcf import load_world
+    from reservoir.metrics import rates
+    from sim.dataset import open_dataset
+
+    grid = R.hyperparameter_grid(spectral_radius=[PAPER_RADIUS, BASELINE_RADIUS])
+    train, test, base_train, base_test, no_event, dist = [], [], [], [], [], []
+    figure = {}
+    for t in range(trajectories):
+        data = open_dataset(dataset_path(out, e.world, t))
+        task, classes = _task(e, data)
+        inputs = np.asarray(data["inputs"], np.float32)
+        res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
+        confusion, readouts = R.cross_validate(res, grid, inputs, classes, task, e.folds)
+        pooled = rates(confusion.sum(axis=2), task.reject)
+        train.append(pooled["error"][0, :, 0])
+        test.append(pooled["error"][0, :, 1])
+        base_train.append(pooled["error"][1, :, 0])
+        base_test.append(pooled["error"][1, :, 1])
+        if task.reject:
+            no_event.append(float(np.nanmean(pooled["no_event_error"][0, :, 1])))
+        hyper = R.Hyperparameters(spectral_radius=PAPER_RADIUS)
+        outputs, predicted = R.cv_predictions(res, hyper, inputs, readouts[0], task, e.folds)
+        pose = np.asarray(data["pose"])
+        if not task.reject:
+            points = np.asarray(load_world(e.world).location_points, np.float64)
+            known = classes >= 0
+            d = np.linalg.norm(points[predicted[:, known]] - pose[None, known, :2], axis=-1)
+            dist.append(float(d.mean()))
+        if t == 0:
+            figure = {"classes": classes, "predicted": predicted[0], "outputs": outputs[0], "pose": pose,
+                      "folds": e.folds, "task": task}
+    return ExperimentResult(e, len(classes), np.array(train), np.array(test), np.array(base_test),
+                            np.array(base_train), float(np.mean(no_event)) if no_event else None,
+                            float(np.mean(dist)) if dist else None, figure)
+
+
+def run_ablation(out: Path, seeds: int, arch, key: int = 0) -> list[dict]:
+    """Distance-only inputs (17 instead of 35) on exp. 3-5, trajectory 0."""
+    import jax
+
+    import reservoir as R
+    from reservoir.metrics import rates
+    from sim.dataset import open_dataset
+
+    rows = []
+    for e in EXPERIMENTS:
+        if e.id not in ABLATION_EXPERIMENTS:
+            continue
+        data = open_dataset(dataset_path(out, e.world, 0))
+        task, classes = _task(e, data)
+        row = {"experiment": e.id}
+        for name, cols in (("all 35 inputs", slice(None)), ("17 distances", DISTANCE_INPUTS)):
+            inputs = np.asarray(data["inputs"], np.float32)[:, cols]
+            res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
+            confusion, _ = R.cross_validate(res, R.Hyperparameters(), inputs, classes, task, e.folds)
+            err = rates(confusion.sum(axis=2), False)["error"][0, :, 1]
+            row[name] = (float(err.mean()), float(err.std()))
+        rows.append(row)
+    return rows
+
+
+def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> dict:
+    """Readouts trained on all of exp. 3's trajectory 0; steps to the first correct
+    prediction after each kidnapping on the fresh trajectories."""
+    import jax
+
+    import reservoir as R
+    from sim.dataset import open_dataset
+
+    k = scale.kidnap
+    e = EXPERIMENTS[k.train_experiment - 1]
+    data = open_dataset(dataset_path(out, e.world, 0))
+    task, classes = _task(e, data)
+    inputs = np.asarray(data["inputs"], np.float32)
+    res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
+    readouts = R.fit_readouts(res, R.Hyperparameters(), inputs, classes, task)
+    factor = int(data.attrs["resample_factor"])
+    recovery, never, example = [], 0, None
+    for t in range(k.trajectories):
+        trial = open_dataset(out / "data" / f"kidnap_seed{k.first_seed + t}.zarr")
+        truth = np.asarray(trial["location"], np.int64)
+        _, predicted = R.predict(res, R.Hyperparameters(), np.asarray(trial["inputs"], np.float32), readouts, task)
+        for step, location in k.kidnaps():
+            i = step // factor
+            nxt = [s for s, _ in k.kidnaps() if s > step]
+            end = nxt[0] // factor if nxt else len(truth)
+            for s in range(seeds):
+                hits = np.nonzero(predicted[s, i:end] == truth[i:end])[0]
+                if len(hits):
+                    recovery.append(int(hits[0]))
+                else:
+                    never += 1
+        if t == 0:
+            example = {"pose": np.asarray(trial["pose"]), "truth": truth, "predicted": predicted[0],
+                       "kidnaps": [(s // factor, loc) for s, loc in k.kidnaps()]}
+    recovery = np.array(recovery)
+    return {"recovery": recovery, "never": never, "median": float(np.median(recovery)) if len(recovery) else None,
+            "kidnaps": len(k.kidnaps()) * k.trajectories, "seeds": seeds, "example": example,
+            "locations": k.locations}
+
+
+def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1, seeds: int | None = None,
+              progress: bool = True, key: int = 0) -> dict:
+    """Runs everything and writes tables, figures and the report into ``out``."""
+    import reservoir as R
+
+    from . import figures, report
+
+    arch = R.Architecture(n_neurons=scale.neurons)
+    out = Path(out)
+    (out / "data").mkdir(parents=True, exist_ok=True)
+    seeds = seeds or scale.seeds
+    generate_all(out, scale, trajectories, progress)
+    results = []
+    for e in tqdm(EXPERIMENTS, desc="reservoirs (train + test)", unit="experiment", disable=not progress):
+        results.append(run_experiment(out, e, seeds, trajectories, arch, key))
+    ablation = run_ablation(out, seeds, arch, key)
+    kidnap = run_kidnapping(out, scale, seeds, arch, key)
+    paths = figures.write_all(out, results, kidnap)
+    tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths)
+    (out / "results.json").write_text(json.dumps(tables, indent=1))
+    return tables

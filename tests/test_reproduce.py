@@ -1,0 +1,76 @@
+"""The reproduction pipeline at a tiny scale: every file, real images, and the table's numbers
+equal to an independent training of the same data."""
+
+from __future__ import annotations
+
+import csv
+
+import jax
+import numpy as np
+import pytest
+
+from analysis.experiments import EXPERIMENTS, KidnapTest, Scale
+from analysis.reproduce import dataset_path, reproduce
+
+TINY = Scale(steps_factor=0.0, seeds=2, neurons=20,
+             kidnap=KidnapTest(trajectories=1, steps=6000, every=2000))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    tables = reproduce(out, TINY, progress=False)
+    return out, tables
+
+
+def test_every_file(run):
+    out, tables = run
+    for name in ("table1.md", "table1.csv", "ablation.md", "report.md", "results.json",
+                 "figure3_events.png", "figure4_occupancy.png", "figure5_kidnapping.png"):
+        assert (out / name).stat().st_size > 0, name
+    report = (out / "report.md").read_text()
+    assert "## Deviations from the paper" in report and "## Versions" in report
+    assert len(tables["table1"]) == 5 and len(tables["ablation"]) == 3
+
+
+def test_figures_are_images(run):
+    import matplotlib.image as mpimg
+
+    out, _ = run
+    for name in ("figure3_events.png", "figure4_occupancy.png", "figure5_kidnapping.png"):
+        image = mpimg.imread(out / name)
+        assert image.ndim == 3 and image.shape[0] > 200 and image.shape[1] > 400
+        assert image[..., :3].std() > 0.05          # not a blank canvas
+
+
+def test_table_numbers_are_the_trainings(run):
+    """Table 1's errors, read back, equal a separate cross-validation of the same stores."""
+    import reservoir as R
+    from reservoir.metrics import rates
+    from sim.dataset import open_dataset
+
+    out, _ = run
+    rows = {int(r["experiment"]): r for r in csv.DictReader(open(out / "table1.csv"))}
+    for e in EXPERIMENTS:
+        data = open_dataset(dataset_path(out, e.world, 0))
+        if e.task == "events":
+            task, classes = R.Task(int(data.attrs["n_events"]) + 1, True), data["event"]
+        else:
+            task, classes = R.Task(int(data.attrs["n_locations"]), False), data["location"]
+        res = R.make_reservoirs(jax.random.PRNGKey(0), TINY.seeds, 35, R.Architecture(TINY.neurons))
+        for radius, column in ((0.95, "test_error_mean"), (0.0, "baseline_test_error_mean")):
+            conf, _ = R.cross_validate(res, R.Hyperparameters(spectral_radius=radius), data["inputs"],
+                                       np.asarray(classes, np.int64), task, e.folds)
+            expected = rates(conf.sum(axis=2), task.reject)["error"][0, :, 1].mean()
+            assert float(rows[e.id][column]) == pytest.approx(expected, abs=1e-12), (e.id, column)
+        assert float(rows[e.id]["paper_test_error"]) == e.paper_test
+        assert int(rows[e.id]["samples"]) == len(classes)
+
+
+def test_rerun_reuses_the_datasets(run, tmp_path):
+    out, tables = run
+    before = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*.zarr/rcnav_commit.json")}
+    again = reproduce(out, TINY, progress=False)
+    after = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*.zarr/rcnav_commit.json")}
+    assert before == after                            # nothing regenerated
+    assert again["table1"] == tables["table1"]        # same command, same numbers
