@@ -26,8 +26,8 @@ install() {
 main_job() {
   mkdir -p runs/main
   .venv/bin/rcnav show-world maze64 --out runs/main/maze64.png --overwrite
-  .venv/bin/rcnav generate --world maze64 --steps 180000 --seed 0 --out runs/main/exp3_maze64_seed0.zarr --overwrite
-  echo "main job done: runs/main/"
+  .venv/bin/rcnav reproduce --quick --out runs/main/reproduce
+  echo "main job done: runs/main/ (report: runs/main/reproduce/report.md)"
 }
 
 case "${1:-}" in

@@ -71,4 +71,4 @@ class Scale:
 PAPER_SCALE = Scale()
 # a fifth of the data: 240-720 samples, so 100 neurons keep the fits overdetermined as 400 do at
 # the paper's scale
-QUICK_SCALE = Scale(steps_factor=0.2, seeds=5, neurons=100, kidnap=KidnapTest(trajectories=1, steps=20_000))
+QUICK_SCALE = Scale(steps_factor=0.1, seeds=5, neurons=50, kidnap=KidnapTest(trajectories=1, steps=20_000))
