@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -71,11 +69,13 @@ def _generate(job) -> str:
 
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> None:
+    from sim.generate import cpu_process_pool
+
     jobs = generation_jobs(out, scale, trajectories)
     workers = min(len(jobs), os.cpu_count() or 1)
     # the longest first, so the pool stays busy to the end
     jobs.sort(key=lambda j: -j[0].steps)
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
+    with cpu_process_pool(workers) as pool, \
             tqdm(total=sum(j[0].steps for j in jobs), unit="step", unit_scale=True, disable=not progress,
                  desc="datasets (C MuJoCo)") as bar:
         futures = [(pool.submit(_generate, j), j[0].steps) for j in jobs]

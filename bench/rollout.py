@@ -14,8 +14,6 @@ import argparse
 import os
 import platform
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 import jax
@@ -23,6 +21,7 @@ import jax
 from sim.backend_c import rollout_c
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
+from sim.generate import cpu_process_pool
 from sim.world import make_world
 
 
@@ -41,7 +40,7 @@ def _c_rollout(args) -> int:
 
 
 def c_rate(world: str, steps: int, cores: int) -> float:
-    with ProcessPoolExecutor(cores, mp_context=get_context("spawn")) as pool:
+    with cpu_process_pool(cores) as pool:
         list(pool.map(_c_rollout, [(world, 1000, s) for s in range(cores)]))   # warm the workers
         start = time.perf_counter()
         total = sum(pool.map(_c_rollout, [(world, steps, s) for s in range(cores)]))

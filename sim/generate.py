@@ -84,6 +84,38 @@ def _generate_one(args) -> str:
     return str(generate(config, out, overwrite=overwrite, progress=False))
 
 
+def cpu_process_pool(workers: int):
+    """A pool of spawned processes for C-backend rollouts whose JAX stays on the CPU.
+
+    On a GPU machine every child would otherwise claim most of the GPU's memory for its
+    own JAX client (and fail); the C backend's noise is small work for the CPU.
+    """
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    class _Pool(ProcessPoolExecutor):
+        def __init__(self):
+            # the children are spawned lazily; they inherit the environment at that moment
+            self._saved = os.environ.get("JAX_PLATFORMS")
+            os.environ["JAX_PLATFORMS"] = "cpu"
+            super().__init__(workers, mp_context=multiprocessing.get_context("spawn"))
+
+        def _restore(self):
+            if self._saved is None:
+                os.environ.pop("JAX_PLATFORMS", None)
+            else:
+                os.environ["JAX_PLATFORMS"] = self._saved
+
+        def shutdown(self, *args, **kwargs):
+            try:
+                super().shutdown(*args, **kwargs)
+            finally:
+                self._restore()
+
+    return _Pool()
+
+
 def default_backend(batch: int) -> str:
     """``mjx`` for large batches on a GPU, ``c`` (processes over the cores) otherwise."""
     import jax
@@ -99,9 +131,7 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     Args:
       backend: ``c`` (one process per core), ``mjx`` (one vmapped batch), or ``auto``.
     """
-    import multiprocessing
     import os
-    from concurrent.futures import ProcessPoolExecutor
 
     if backend == "auto":
         backend = default_backend(batch)
@@ -123,7 +153,7 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
             return [generate(configs[0], paths[0], overwrite=overwrite, progress=progress, world=world)]
         workers = min(batch, os.cpu_count() or 1)
         # spawn, not fork: forking a process in which JAX runs threads can deadlock the children
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool, \
+        with cpu_process_pool(workers) as pool, \
                 tqdm(total=batch, unit="rollout", disable=not progress, desc=f"{world.spec.name} c") as bar:
             for _ in pool.map(_generate_one, [(c, p, overwrite) for c, p in zip(configs, paths)]):
                 bar.update(1)
