@@ -37,8 +37,15 @@ class ExperimentResult:
     figure_data: dict          # what the figures of this experiment draw (trajectory 0, seed 0)
 
 
-def dataset_path(out: Path, world: str, seed: int) -> Path:
-    return out / "data" / f"{world}_seed{seed}.zarr"
+def dataset_path(out: Path, world: str, steps: int, seed: int) -> Path:
+    """Where a dataset lives: by length, so that runs of other scales never mix."""
+    from sim.generate import store_name
+    return out / "data" / f"steps{steps}" / store_name(world, seed)
+
+
+def kidnap_path(out: Path, scale: Scale, seed: int) -> Path:
+    k = scale.kidnap
+    return out / "data" / f"kidnap_steps{k.steps}_every{k.every}" / f"kidnap_seed{seed}.zarr"
 
 
 def generation_jobs(out: Path, scale: Scale, trajectories: int):
@@ -48,30 +55,43 @@ def generation_jobs(out: Path, scale: Scale, trajectories: int):
     for e in EXPERIMENTS:
         for t in range(trajectories):
             jobs.append((RolloutConfig(world=e.world, steps=scale.steps(e), seed=t, full_rate=False),
-                         dataset_path(out, e.world, t)))
+                         dataset_path(out, e.world, scale.steps(e), t)))
     k = scale.kidnap
     for t in range(k.trajectories):
         seed = k.first_seed + t
         jobs.append((RolloutConfig(world=EXPERIMENTS[k.train_experiment - 1].world, steps=k.steps, seed=seed,
                                    full_rate=False, kidnap=k.kidnaps()),
-                     out / "data" / f"kidnap_seed{seed}.zarr"))
+                     kidnap_path(out, scale, seed)))
     return jobs
+
+
+def is_done(path: Path) -> bool:
+    from sim.store import is_complete
+    return is_complete(path)
 
 
 def _generate(job) -> str:
     from sim.generate import generate
-    from sim.store import is_complete
 
-    config, path = job
-    if is_complete(path):          # an earlier run of the same command made it: reuse
-        return str(path)
-    return str(generate(config, path, overwrite=True, progress=False))
+    config, path = job      # an incomplete store of an earlier run of this command is resumed
+    return str(generate(config, path, progress=False))
 
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> None:
-    from sim.generate import cpu_process_pool
+    from sim.config import RolloutConfig
+    from sim.generate import cpu_process_pool, default_backend, generate_batch
 
     jobs = generation_jobs(out, scale, trajectories)
+    if default_backend(trajectories) == "mjx":   # many trajectories on a GPU: one MJX batch per world
+        for e in EXPERIMENTS:
+            steps = scale.steps(e)
+            if not all(is_done(dataset_path(out, e.world, steps, t)) for t in range(trajectories)):
+                generate_batch(RolloutConfig(world=e.world, steps=steps, seed=0, full_rate=False),
+                               dataset_path(out, e.world, steps, 0).parent, trajectories, backend="mjx",
+                               progress=progress)
+    jobs = [j for j in jobs if not is_done(j[1])]     # complete stores of an earlier run are reused
+    if not jobs:
+        return
     workers = min(len(jobs), os.cpu_count() or 1)
     # the longest first, so the pool stays busy to the end
     jobs.sort(key=lambda j: -j[0].steps)
@@ -92,7 +112,8 @@ def _task(e: Experiment, data) -> tuple:
     return R.Task(int(data.attrs["n_locations"]), reject=False), np.asarray(data["location"], np.int64)
 
 
-def run_experiment(out: Path, e: Experiment, seeds: int, trajectories: int, arch, key: int = 0) -> ExperimentResult:
+def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajectories: int, arch,
+                   key: int = 0) -> ExperimentResult:
     import jax
 
     import reservoir as R
@@ -104,7 +125,7 @@ def run_experiment(out: Path, e: Experiment, seeds: int, trajectories: int, arch
     train, test, base_train, base_test, no_event, dist = [], [], [], [], [], []
     figure = {}
     for t in range(trajectories):
-        data = open_dataset(dataset_path(out, e.world, t))
+        data = open_dataset(dataset_path(out, e.world, scale.steps(e), t))
         task, classes = _task(e, data)
         inputs = np.asarray(data["inputs"], np.float32)
         res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
@@ -132,7 +153,7 @@ def run_experiment(out: Path, e: Experiment, seeds: int, trajectories: int, arch
                             float(np.mean(dist)) if dist else None, figure)
 
 
-def run_ablation(out: Path, seeds: int, arch, key: int = 0) -> list[dict]:
+def run_ablation(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> list[dict]:
     """Distance-only inputs (17 instead of 35) on exp. 3-5, trajectory 0."""
     import jax
 
@@ -144,7 +165,7 @@ def run_ablation(out: Path, seeds: int, arch, key: int = 0) -> list[dict]:
     for e in EXPERIMENTS:
         if e.id not in ABLATION_EXPERIMENTS:
             continue
-        data = open_dataset(dataset_path(out, e.world, 0))
+        data = open_dataset(dataset_path(out, e.world, scale.steps(e), 0))
         task, classes = _task(e, data)
         row = {"experiment": e.id}
         for name, cols in (("all 35 inputs", slice(None)), ("17 distances", DISTANCE_INPUTS)):
@@ -167,7 +188,7 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
 
     k = scale.kidnap
     e = EXPERIMENTS[k.train_experiment - 1]
-    data = open_dataset(dataset_path(out, e.world, 0))
+    data = open_dataset(dataset_path(out, e.world, scale.steps(e), 0))
     task, classes = _task(e, data)
     inputs = np.asarray(data["inputs"], np.float32)
     res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
@@ -175,7 +196,7 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
     factor = int(data.attrs["resample_factor"])
     recovery, never, example = [], 0, None
     for t in range(k.trajectories):
-        trial = open_dataset(out / "data" / f"kidnap_seed{k.first_seed + t}.zarr")
+        trial = open_dataset(kidnap_path(out, scale, k.first_seed + t))
         truth = np.asarray(trial["location"], np.int64)
         _, predicted = R.predict(res, R.Hyperparameters(), np.asarray(trial["inputs"], np.float32), readouts, task)
         for step, location in k.kidnaps():
@@ -211,8 +232,8 @@ def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1
     generate_all(out, scale, trajectories, progress)
     results = []
     for e in tqdm(EXPERIMENTS, desc="reservoirs (train + test)", unit="experiment", disable=not progress):
-        results.append(run_experiment(out, e, seeds, trajectories, arch, key))
-    ablation = run_ablation(out, seeds, arch, key)
+        results.append(run_experiment(out, e, scale, seeds, trajectories, arch, key))
+    ablation = run_ablation(out, scale, seeds, arch, key)
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
     paths = figures.write_all(out, results, kidnap)
     tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths)

@@ -3,12 +3,13 @@
 Each row changes one more thing in the compiled model than the row above (the robot,
 controller, rays, colours, labels and resampling are the same in all):
 
-  as built        the world's MJCF as the simulator compiles it
-  -rangefinders   without the 17 rangefinder sensors (the readings come from the own
-                  ray pass anyway; MJX would cast every ray twice)
-  +cull 4         MJX's broad-phase cull: max_geom_pairs = max_contact_points = 4
-  +newton 1       solver iterations 1 (line search 4)
-  +condim 1       frictionless robot-wall contact (1 constraint row instead of 4)
+  sensors, no cull  the exported MJCF with its 17 rangefinder sensors and no cull
+  -rangefinders     without them (the readings come from the own ray pass anyway; MJX
+                    would cast every ray twice)
+  +cull 4           MJX's broad-phase cull, max_geom_pairs = max_contact_points = 4:
+                    the simulators' model since this benchmark (sim.world.make_world)
+  +newton 1         solver iterations 1 (line search 4)
+  +condim 1         frictionless robot-wall contact (1 constraint row instead of 4)
 
     python bench/mjx_levers.py [--world maze64] [--batch 16384] [--steps 200] [--out FILE]
 """
@@ -30,7 +31,7 @@ from sim.world import SimWorld, make_world
 
 
 def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
-    root = mjcf.build_mjcf(spec)
+    root = mjcf.build_mjcf(spec, rangefinders=True)
     xml, assets = root.to_xml_string(), root.get_assets()
 
     def compiled(edit):
@@ -38,7 +39,12 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
         edit(s)
         return s.compile()
 
+    def no_cull(s):
+        for numeric in list(s.numerics):
+            s.delete(numeric)
+
     def no_range(s):
+        no_cull(s)
         for sensor in list(s.sensors):
             if sensor.type == mujoco.mjtSensor.mjSENS_RANGEFINDER:
                 s.delete(sensor)
@@ -55,12 +61,11 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
 
     def condim(s):
         newton(s)
-        for g in s.geoms:
-            if g.name.endswith("shell"):
-                g.condim = 1
+        for g in s.geoms:      # a contact takes the larger condim of its two geoms: set all
+            g.condim = 1
 
     return [(name, compiled(edit)) for name, edit in
-            [("as built", lambda s: None), ("-rangefinders", no_range), ("+cull 4", cull),
+            [("sensors, no cull", no_cull), ("-rangefinders", no_range), ("+cull 4", cull),
              ("+newton 1", newton), ("+condim 1", condim)]]
 
 

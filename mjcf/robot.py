@@ -22,12 +22,14 @@ from dm_control import mjcf
 from . import constants as C
 
 
-def make_robot(radius: float = 0.1, servo_gain: float = 50.0) -> mjcf.RootElement:
+def make_robot(radius: float = 0.1, servo_gain: float = 50.0, rangefinders: bool = True) -> mjcf.RootElement:
     """Builds the robot model.
 
     Args:
       radius: chassis radius [m]; the axle length is ``2 * radius``.
       servo_gain: ``kv`` of the wheel velocity actuators.
+      rangefinders: add a rangefinder sensor on each ray site (for viewers and exported
+        models; the simulators cast their own rays, see ``mjcf.world.compile_model``).
 
     Returns:
       An ``mjcf.RootElement`` named ``robot``, to be attached to a world.
@@ -52,7 +54,8 @@ def make_robot(radius: float = 0.1, servo_gain: float = 50.0) -> mjcf.RootElemen
                     zaxis=(math.cos(a), math.sin(a), 0.0), group=C.GROUP_MARKER, rgba=(1, 0, 0, 1))
         chassis.add("site", name=C.touch_site(i), type="sphere", pos=rim, size=(touch_radius,),
                     group=C.GROUP_MARKER, rgba=(0, 1, 0, 0.3))
-        robot.sensor.add("rangefinder", name=C.range_sensor(i), site=C.ray_site(i))
+        if rangefinders:
+            robot.sensor.add("rangefinder", name=C.range_sensor(i), site=C.ray_site(i))
     for i in range(C.N_RAYS):
         robot.sensor.add("touch", name=C.touch_sensor(i), site=C.touch_site(i))
     half_axle = radius

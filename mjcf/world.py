@@ -21,13 +21,26 @@ from .robot import make_robot
 from .spec import WALL, WorldSpec
 
 
-def build_mjcf(spec: WorldSpec) -> mjcf.RootElement:
-    """Composes the world and the robot into one MJCF model."""
+# MJX's broad-phase cull (custom numerics; C MuJoCo ignores them): each collision function
+# evaluates only the 4 candidate pairs nearest by bounding sphere and emits at most 4
+# contacts. The robot touches at most three walls or boxes at once. On an H100 this took
+# maze64 from 5.3 to 9.9 M env-steps/s at batch 16384 (bench/results/levers-maze64-h100.md).
+MJX_MAX_GEOM_PAIRS = 4
+MJX_MAX_CONTACT_POINTS = 4
+
+
+def build_mjcf(spec: WorldSpec, rangefinders: bool = True) -> mjcf.RootElement:
+    """Composes the world and the robot into one MJCF model.
+
+    ``rangefinders``: the robot's 17 rangefinder sensors (see ``compile_model``).
+    """
     root = mjcf.RootElement(model=spec.name)
     root.compiler.angle = "radian"
     root.option.timestep = spec.timestep
     root.option.integrator = "implicitfast"
     root.option.gravity = (0, 0, -9.81)
+    root.custom.add("numeric", name="max_geom_pairs", data=[MJX_MAX_GEOM_PAIRS])
+    root.custom.add("numeric", name="max_contact_points", data=[MJX_MAX_CONTACT_POINTS])
     root.visual.quality.shadowsize = 0
     root.visual.quality.offsamples = 0
     getattr(root.visual, "global").offwidth = 1280
@@ -65,7 +78,7 @@ def build_mjcf(spec: WorldSpec) -> mjcf.RootElement:
         root.worldbody.add("site", name=f"event_{e.id}", type="capsule",
                            fromto=(*e.p0, 0.002, *e.p1, 0.002), size=(0.01,),
                            rgba=(0.8, 0.1, 0.8, 0.6), group=C.GROUP_MARKER)
-    root.attach(make_robot(spec.robot.radius))
+    root.attach(make_robot(spec.robot.radius, rangefinders=rangefinders))
     x0, y0 = spec.start_point
     root.keyframe.add("key", name="start",
                       qpos=(x0, y0, math.radians(spec.robot.start_heading_deg)))
@@ -84,9 +97,14 @@ def wall_boxes(spec: WorldSpec) -> list[tuple[float, float, float, float]]:
     return boxes
 
 
-def compile_model(spec: WorldSpec) -> mujoco.MjModel:
-    """Compiles the world's MJCF into an ``MjModel``."""
-    root = build_mjcf(spec)
+def compile_model(spec: WorldSpec, rangefinders: bool = True) -> mujoco.MjModel:
+    """Compiles the world's MJCF into an ``MjModel``.
+
+    The simulators compile it without the rangefinder sensors (``sim.world.make_world``):
+    both backends read distance and hit geom from one own ray pass per step, and the
+    sensors would cast every ray a second time (in MJX that was 20 % of a step).
+    """
+    root = build_mjcf(spec, rangefinders)
     return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
 
 

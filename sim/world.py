@@ -23,6 +23,6 @@ class SimWorld:
 def make_world(world: str | WorldSpec, resample_factor: int = 100) -> SimWorld:
     """Builds and compiles a world from its name, file path or spec."""
     spec = mjcf.load_world(world) if isinstance(world, str) else world
-    model = mjcf.compile_model(spec)
+    model = mjcf.compile_model(spec, rangefinders=False)   # rays come from one own pass per step
     ids = mjcf.model_ids(model)
     return SimWorld(spec, model, ids, world_params(spec, ids, resample_factor))

@@ -59,8 +59,15 @@ def test_distance_and_colour_against_geometry(room, heading_deg):
         want = min(max((centre - 0.1) / 2.0, 0.0), 1.0)
         assert r.distance[i] == pytest.approx(want, abs=1e-6)
         assert r.colour[i] == pytest.approx(C.COLOUR_CODE[kind] if want < 1 else 0.0)
-    # the rim-mounted rangefinder sensors read the same distance (from the rim)
-    sensor = data.sensordata[room.ids.range_adr]
+    # the rim-mounted rangefinder sensors (in the exported model) read the same distance
+    import mjcf
+    model = mjcf.compile_model(room.spec, rangefinders=True)
+    ids = mjcf.model_ids(model)
+    full = mujoco.MjData(model)
+    full.qpos[ids.qpos_adr] = data.qpos[room.ids.qpos_adr]
+    mujoco.mj_forward(model, full)
+    assert room.ids.range_adr.size == 0 and ids.range_adr.size == 17
+    sensor = full.sensordata[ids.range_adr]
     assert np.allclose(np.where(sensor < 0, -1, sensor), np.where(geom < 0, -1, dist - 0.1), atol=1e-9)
 
 

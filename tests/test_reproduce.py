@@ -52,7 +52,7 @@ def test_table_numbers_are_the_trainings(run):
     out, _ = run
     rows = {int(r["experiment"]): r for r in csv.DictReader(open(out / "table1.csv"))}
     for e in EXPERIMENTS:
-        data = open_dataset(dataset_path(out, e.world, 0))
+        data = open_dataset(dataset_path(out, e.world, TINY.steps(e), 0))
         if e.task == "events":
             task, classes = R.Task(int(data.attrs["n_events"]) + 1, True), data["event"]
         else:
@@ -69,8 +69,9 @@ def test_table_numbers_are_the_trainings(run):
 
 def test_rerun_reuses_the_datasets(run, tmp_path):
     out, tables = run
-    before = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*.zarr/rcnav_commit.json")}
+    before = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*/*.zarr/rcnav_commit.json")}
     again = reproduce(out, TINY, progress=False)
-    after = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*.zarr/rcnav_commit.json")}
+    after = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*/*.zarr/rcnav_commit.json")}
+    assert len(before) == 5 + 1
     assert before == after                            # nothing regenerated
     assert again["table1"] == tables["table1"]        # same command, same numbers
