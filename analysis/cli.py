@@ -153,14 +153,14 @@ def cmd_train(args) -> int:
     passes = 1 if n <= config.chunk else 2
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
-        grid, confusion, reject = train(data, config, progress=bar.update)
-    summary = write_results(out, args.data, config, grid, confusion, reject)
+        grid, confusion, reject, predictions = train(data, config, progress=bar.update)
+    summary = write_results(out, args.data, config, grid, confusion, reject, predictions)
     for row in summary:
         point = ", ".join(f"{k}={row[k]:g}" for k in ("spectral_radius", "input_scaling", "leak_rate",
                                                      "bias_input", "ridge"))
         print(f"{point}: train error {row['train_error_mean']:.4f} +- {row['train_error_std']:.4f}, "
               f"test error {row['test_error_mean']:.4f} +- {row['test_error_std']:.4f}")
-    print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz")
+    print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz, predictions.npz")
     return 0
 
 
@@ -178,6 +178,26 @@ def cmd_reproduce(args) -> int:
     print(f"targets met: {len(tables['targets']) - len(missed)} of {len(tables['targets'])}"
           + (f" (not met: {'; '.join(missed)})" if missed else ""))
     print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, figure3-5 PNGs")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from analysis.render import RenderConfig, render, render_many
+
+    config = RenderConfig(width=args.width, height=args.height, view=args.view, fps=args.fps,
+                          stride=args.stride, start=args.start, stop=args.stop).validate()
+    if len(args.data) == 1 and args.out.endswith(".mp4"):
+        _check_new(args.out, args.overwrite)
+        path, frames, codec = render(args.data[0], args.out, config, args.predictions, progress=not args.quiet)
+        print(f"wrote {path} ({frames} frames, {codec})")
+        return 0
+    if args.predictions:
+        raise UserError("--predictions: only with one --data store and an --out FILE.mp4")
+    for store in args.data:
+        target = Path(args.out) / (Path(store).name.removesuffix(".zarr") + ".mp4")
+        _check_new(str(target), args.overwrite)
+    results = render_many(args.data, args.out, config, progress=not args.quiet)
+    print(f"wrote {len(results)} videos under {args.out}/")
     return 0
 
 
@@ -246,6 +266,21 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(run=cmd_reproduce)
 
+    v = sub.add_parser("render", help="off-screen MP4 of recorded trajectories (OSMesa)")
+    v.add_argument("--data", nargs="+", required=True, help="one or more stores")
+    v.add_argument("--predictions", help="an `rcnav train` output folder (predictions.npz) for the store")
+    v.add_argument("--out", required=True, help="FILE.mp4 for one store, a folder for several")
+    v.add_argument("--view", choices=("top", "follow", "both"), default="top")
+    v.add_argument("--width", type=_positive_int, default=640)
+    v.add_argument("--height", type=_positive_int, default=480)
+    v.add_argument("--fps", type=_positive_int, default=30)
+    v.add_argument("--stride", type=_positive_int, default=5, help="control steps per frame")
+    v.add_argument("--start", type=_nonneg_int, default=0, help="first control step")
+    v.add_argument("--stop", type=_positive_int, help="last control step (exclusive)")
+    v.add_argument("--overwrite", action="store_true")
+    v.add_argument("--quiet", action="store_true")
+    v.set_defaults(run=cmd_render)
+
     i = sub.add_parser("import", help="NumPy .npz or MATLAB .mat arrays -> a store rcnav train reads")
     i.add_argument("source")
     i.add_argument("--out", required=True, help="output store (NAME.zarr)")
@@ -275,6 +310,14 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    from analysis.render import RenderError, select_gl
+
+    if args.command == "render":     # before anything imports MuJoCo: it reads MUJOCO_GL once
+        try:
+            select_gl()
+        except RenderError as exc:
+            print(f"rcnav: error: {exc}", file=sys.stderr)
+            return 2
     from mjcf.spec import SpecError
     from sim.backend_c import PhysicsError
     from sim.config import ConfigError
@@ -284,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return args.run(args)
-    except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_) as exc:
+    except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_,
+            RenderError) as exc:
         print(f"rcnav: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

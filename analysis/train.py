@@ -9,7 +9,9 @@ contiguous folds. Written to the output folder:
 - ``summary.json`` / ``summary.csv``: per grid point, mean and standard deviation over
   seeds of the train and test errors (a seed's error pools its k folds: every sample is
   tested once), and of the detection rates;
-- ``confusion.npz``: the counts [grid point, seed, fold, train/test, true, predicted].
+- ``confusion.npz``: the counts [grid point, seed, fold, train/test, true, predicted];
+- ``predictions.npz``: seed 0's cross-validated class and outputs per sample at the first
+  grid point (``rcnav render --predictions`` draws them).
 """
 
 from __future__ import annotations
@@ -121,9 +123,16 @@ def train(data: TaskData, config: TrainConfig, progress=None):
     inputs, classes, n_classes, reject = data
     arch, grid = config.architecture(), config.grid()
     reservoirs = R.make_reservoirs(jax.random.PRNGKey(config.key), config.seeds, inputs.shape[1], arch)
-    confusion, _ = R.cross_validate(reservoirs, grid, inputs, classes, R.Task(n_classes, reject),
-                                    config.folds, chunk=config.chunk, progress=progress)
-    return grid, confusion, reject
+    task = R.Task(n_classes, reject)
+    confusion, readouts = R.cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
+                                           chunk=config.chunk, progress=progress)
+    # per-sample cross-validated predictions of seed 0 at the first grid point (for videos)
+    first = jax.tree.map(lambda x: x[:1], reservoirs)
+    point = R.Hyperparameters(*(float(np.asarray(v)[0]) for v in grid))
+    outputs, predicted = R.cv_predictions(first, point, inputs, readouts[0, :1], task, config.folds)
+    predictions = {"classes": classes, "predicted": predicted[0], "outputs": outputs[0],
+                   "task": np.array(config.task)}
+    return grid, confusion, reject, predictions
 
 
 def _grid_rows(grid) -> list[dict]:
@@ -175,7 +184,8 @@ def _write_atomic(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def write_results(out: str | Path, store: str | Path, config: TrainConfig, grid, confusion, reject) -> list[dict]:
+def write_results(out: str | Path, store: str | Path, config: TrainConfig, grid, confusion, reject,
+                  predictions: dict | None = None) -> list[dict]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows, summary = summarise(grid, confusion, reject)
@@ -186,4 +196,8 @@ def write_results(out: str | Path, store: str | Path, config: TrainConfig, grid,
     buf = io.BytesIO()
     np.savez_compressed(buf, confusion=confusion)
     _write_atomic(out / "confusion.npz", buf.getvalue())
+    if predictions is not None:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **predictions)
+        _write_atomic(out / "predictions.npz", buf.getvalue())
     return summary

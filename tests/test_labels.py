@@ -6,7 +6,6 @@ from mjcf.labels import geodesic_distances, label_grid
 from mjcf.spec import parse_world
 from sim import labels
 from sim.params import host_params
-from sim.world import make_world
 
 # Two rooms side by side, joined only at the bottom. A point just left of the middle
 # wall is closer (straight line) to the right room's point, but nearer along the floor

@@ -1,0 +1,331 @@
+"""Off-screen trajectory videos (``rcnav render``): a recorded trajectory replayed from its
+poses and obstacle states, rendered with MuJoCo through OSMesa (EGL as a fallback).
+
+Each frame shows a top-down camera and/or a camera following the robot; the 17 rays
+(cast again from the pose, coloured by the class of what they hit); the location
+points with their numbers; with predictions (``rcnav train`` writes
+``predictions.npz``), the predicted location (green when right, red when wrong) and
+the event detector's outputs, drawn with OpenCV. Videos are H.264 MP4 (yuv420p,
+through imageio-ffmpeg's ffmpeg) that browsers play; OpenCV's ``mp4v`` is the fallback.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import dataclasses
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+class RenderError(RuntimeError):
+    """A video that cannot be made; the message names the store, option or library."""
+
+
+def select_gl() -> str:
+    """Sets ``MUJOCO_GL`` before MuJoCo's renderer is imported: osmesa, else egl."""
+    wanted = os.environ.get("MUJOCO_GL")
+    if wanted in (None, "", "osmesa"):
+        if ctypes.util.find_library("OSMesa"):
+            os.environ["MUJOCO_GL"] = "osmesa"
+            return "osmesa"
+        if wanted == "osmesa" or not ctypes.util.find_library("EGL"):
+            raise RenderError("off-screen rendering needs libOSMesa (Debian: apt-get install libosmesa6) "
+                              "or libEGL; neither was found")
+        os.environ["MUJOCO_GL"] = "egl"
+        return "egl"
+    return wanted
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderConfig:
+    width: int = 640
+    height: int = 480
+    view: str = "top"            # "top", "follow" or "both" (side by side)
+    fps: int = 30
+    stride: int = 5              # control steps per frame (full-rate data); 1 sample per frame otherwise
+    start: int = 0               # first control step
+    stop: int | None = None      # last control step (exclusive)
+    rays: bool = True            # draw the 17 rays
+
+    def validate(self) -> "RenderConfig":
+        if self.view not in ("top", "follow", "both"):
+            raise RenderError(f"view = {self.view!r}: must be 'top', 'follow' or 'both'")
+        for name in ("width", "height"):  # H.264 with yuv420p needs even sizes
+            v = getattr(self, name)
+            if not (16 <= v <= 4096 and v % 2 == 0):
+                raise RenderError(f"{name} = {v}: must be even and in [16, 4096]")
+        if not 1 <= self.fps <= 240:
+            raise RenderError(f"fps = {self.fps}: must be in [1, 240]")
+        if self.stride < 1:
+            raise RenderError(f"stride = {self.stride}: must be >= 1")
+        if self.start < 0 or (self.stop is not None and self.stop <= self.start):
+            raise RenderError(f"time range {self.start}:{self.stop}: must be 0 <= start < stop")
+        return self
+
+
+CLASS_BGR = {0: (150, 150, 150), 1: (217, 89, 50), 2: (51, 64, 217), 3: (26, 217, 242)}   # nothing, wall, obstacle, target
+
+
+class Replay:
+    """The frames of one store."""
+
+    def __init__(self, store: str | Path, config: RenderConfig, predictions: str | Path | None = None):
+        select_gl()
+        import mujoco
+
+        from mjcf import constants as C
+        from mjcf import load_world
+        from sim.backend_c import RayCaster
+        from sim.dataset import open_dataset
+        from sim.world import make_world
+
+        self.config = config.validate()
+        self.store = Path(store)
+        full = open_dataset(store, "full") if _has_group(store, "full") else None
+        data = full or open_dataset(store)
+        if "pose" not in data.arrays:
+            raise RenderError(f"store {str(store)!r}: has no poses to replay (an imported store?)")
+        self.factor = int(data.attrs.get("resample_factor", 1))
+        self.full = full is not None
+        self.data = data
+        world_name = data.attrs.get("config", {}).get("world")
+        if not world_name:
+            raise RenderError(f"store {str(store)!r}: its attrs name no world")
+        self.world = make_world(load_world(world_name))
+        self.spec = self.world.spec
+        self.model = self.world.model
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, config.width)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, config.height)
+        self.mj = mujoco.MjData(self.model)
+        self.rays = RayCaster(self.world)
+        self.renderer = mujoco.Renderer(self.model, config.height, config.width)
+        self.option = mujoco.MjvOption()
+        self.option.sitegroup[C.GROUP_MARKER] = 1
+        for group in (C.GROUP_FLOOR, C.GROUP_WALL, C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT):
+            self.option.geomgroup[group] = 1        # MuJoCo shows groups 0-2 only by default
+        self.C = C
+        self.points = np.asarray(self.spec.location_points, np.float64).reshape(-1, 2)
+        self.predicted = self.outputs = None
+        if predictions is not None:
+            path = Path(predictions)
+            path = path / "predictions.npz" if path.is_dir() else path
+            if not path.exists():
+                raise RenderError(f"--predictions {str(predictions)!r}: no predictions.npz (rcnav train writes it)")
+            with np.load(path) as f:
+                self.predicted, self.outputs, self.task = f["predicted"], f["outputs"], str(f["task"])
+                self.truth = f["classes"]
+        # frames: (row of the arrays, control step, resampled sample)
+        total = len(data) * (1 if self.full else self.factor)
+        stop = total if config.stop is None else min(config.stop, total)
+        if self.full:
+            self.frames = [(t, t, t // self.factor) for t in range(config.start, stop, config.stride)]
+        else:               # resampled data only: one frame per sample (block-mean poses)
+            self.frames = [(i, i * self.factor, i) for i in range(-(-config.start // self.factor),
+                                                                  stop // self.factor)]
+        if not self.frames:
+            raise RenderError(f"time range {config.start}:{config.stop}: no frames in {total} steps")
+
+    def _set_state(self, row: int) -> np.ndarray:
+        import mujoco
+        ids, arrays = self.world.ids, self.data.arrays
+        pose = arrays["pose"][row]
+        self.mj.qpos[ids.qpos_adr] = pose
+        if len(ids.obstacle_mocap) and "obstacles" in arrays:
+            obs = arrays["obstacles"][row]
+            z = np.where(obs[:, 2] > 0.5, self.C.OBSTACLE_HALF_HEIGHT, self.C.HIDDEN_Z)
+            self.mj.mocap_pos[ids.obstacle_mocap] = np.c_[obs[:, :2], z]
+        if len(ids.target_mocap) and "targets" in arrays:
+            vis = arrays["targets"][row]
+            h = self.spec.targets.half_size
+            pos = self.mj.mocap_pos[ids.target_mocap]
+            xy = np.asarray(self.spec.target_points, np.float64).reshape(-1, 2)
+            self.mj.mocap_pos[ids.target_mocap] = np.c_[xy, np.where(vis > 0.5, h, self.C.HIDDEN_Z)] \
+                if len(pos) else pos
+        mujoco.mj_kinematics(self.model, self.mj)
+        return pose
+
+    def _camera(self, view: str, pose):
+        import mujoco
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        w, h = self.spec.size
+        if view == "top":
+            cam.lookat[:] = (w / 2, h / 2, 0.0)
+            aspect = self.config.width / self.config.height
+            fovy = np.radians(self.model.vis.global_.fovy)
+            extent = max(h, w / aspect) * 1.08
+            cam.distance = extent / 2 / np.tan(fovy / 2)
+            cam.elevation, cam.azimuth = -90.0, 90.0
+        else:
+            cam.lookat[:] = (pose[0], pose[1], 0.1)
+            cam.distance, cam.elevation, cam.azimuth = 1.6, -40.0, float(np.degrees(pose[2]))
+        return cam
+
+    def _add_line(self, a, b, rgba, width=2.0):
+        import mujoco
+        scn = self.renderer.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
+                            np.asarray(rgba, np.float32))
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, np.asarray(a, np.float64),
+                             np.asarray(b, np.float64))
+        scn.ngeom += 1
+
+    def _add_marker(self, xy, rgba, size=0.06):
+        import mujoco
+        scn = self.renderer.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        g = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([size, size, 0.01]),
+                            np.array([xy[0], xy[1], 0.02]), np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        scn.ngeom += 1
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel (x, y) of world points (N, 3) in the last rendered view."""
+        cam = self.renderer.scene.camera[0]
+        pos, fwd, up = np.array(cam.pos), np.array(cam.forward), np.array(cam.up)
+        right = np.cross(fwd, up)
+        v = np.asarray(points, np.float64) - pos
+        z = v @ fwd
+        x, y = (v @ right) * cam.frustum_near / z, (v @ up) * cam.frustum_near / z
+        half = cam.frustum_width or (cam.frustum_top - cam.frustum_bottom) / 2 * self.config.width / self.config.height
+        left, width = cam.frustum_center - half, 2 * half     # frustum_width 0: from the aspect ratio
+        px = (x - left) / width * self.config.width
+        py = (cam.frustum_top - y) / (cam.frustum_top - cam.frustum_bottom) * self.config.height
+        return np.stack([px, py], axis=-1)
+
+    def render_view(self, view: str, frame: tuple[int, int, int]) -> np.ndarray:
+        import cv2
+        row, step, sample = frame
+        pose = self._set_state(row)
+        dist, geom = self.rays.cast(self.mj)
+        self.renderer.update_scene(self.mj, self._camera(view, pose), self.option)
+        r = self.spec.robot.radius
+        angles = pose[2] + np.radians(self.C.RAY_ANGLES_DEG)
+        reach = np.where(geom >= 0, dist, r + self.spec.sensors.range)
+        classes = np.where(geom >= 0, self.world.ids.geom_class[np.maximum(geom, 0)], 0)
+        for a, d, c in zip(angles, reach, classes) if self.config.rays else ():
+            b, g_, r_ = CLASS_BGR.get(int(c), (150, 150, 150))
+            self._add_line((pose[0], pose[1], r), (pose[0] + d * np.cos(a), pose[1] + d * np.sin(a), r),
+                           (r_ / 255, g_ / 255, b / 255, 1.0))
+        right = None
+        if self.predicted is not None and sample < len(self.predicted) and self.task == "location" and len(self.points):
+            p = int(self.predicted[sample])
+            right = p == int(self.truth[sample])
+            self._add_marker(self.points[p], (0.1, 0.8, 0.1, 0.9) if right else (0.9, 0.1, 0.1, 0.9))
+        frame = np.ascontiguousarray(self.renderer.render())
+        if view == "top" and len(self.points):
+            pix = self.project(np.c_[self.points, np.full(len(self.points), 0.002)])
+            for i, (x, y) in enumerate(pix):
+                cv2.putText(frame, str(i), (int(x) + 3, int(y) - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
+                            (20, 90, 20), 1, cv2.LINE_AA)
+        lines = [f"{self.spec.name}  step {step}  t = {step * self.spec.timestep:.1f} s  sample {sample}"]
+        if self.predicted is not None and sample < len(self.predicted):
+            lines.append(f"{self.task}: true {int(self.truth[sample])}  predicted {int(self.predicted[sample])}"
+                         + ("" if right is None else ("  (right)" if right else "  (wrong)")))
+        for k, text in enumerate(lines):
+            cv2.putText(frame, text, (8, 18 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
+            self._event_bars(frame, self.outputs[sample])
+        return frame
+
+    def _event_bars(self, frame, outputs):
+        import cv2
+        h = self.config.height
+        for k, v in enumerate(outputs):
+            x0 = 10 + 28 * k
+            top = int(h - 20 - max(min(v, 15.0), -15.0) * 4)
+            cv2.rectangle(frame, (x0, min(top, h - 20)), (x0 + 18, max(top, h - 20)),
+                          (200, 40, 40) if v > 0 else (120, 120, 120), -1)
+            cv2.putText(frame, f"E{k + 1}", (x0, h - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1)
+        cv2.line(frame, (6, h - 20), (10 + 28 * len(outputs), h - 20), (0, 0, 0), 1)
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame ``k`` of the video (RGB, height x width x 3)."""
+        f = self.frames[k]
+        if self.config.view == "both":
+            return np.concatenate([self.render_view("top", f), self.render_view("follow", f)], axis=1)
+        return self.render_view(self.config.view, f)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.config.width * (2 if self.config.view == "both" else 1), self.config.height)
+
+    def close(self):
+        self.renderer.close()
+
+
+def _has_group(store, group: str) -> bool:
+    return (Path(store) / group).is_dir()
+
+
+def write_video(frames, path: Path, size: tuple[int, int], fps: int) -> str:
+    """Writes RGB frames to ``path``: H.264 through imageio-ffmpeg, else OpenCV's mp4v."""
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        imageio_ffmpeg = None
+    tmp = path.with_name(path.stem + ".partial" + path.suffix)
+    if imageio_ffmpeg is not None:
+        writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps, codec="libx264", pix_fmt_in="rgb24",
+                                             pix_fmt_out="yuv420p", quality=None, bitrate=None,
+                                             output_params=["-crf", "23", "-preset", "veryfast"],
+                                             macro_block_size=2)
+        writer.send(None)
+        for f in frames:
+            writer.send(f)
+        writer.close()
+        codec = "h264"
+    else:
+        import cv2
+        out = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+        for f in frames:
+            out.write(f[:, :, ::-1])
+        out.release()
+        codec = "mp4v"
+    os.replace(tmp, path)
+    return codec
+
+
+def render(store: str | Path, out: str | Path, config: RenderConfig = RenderConfig(),
+           predictions: str | Path | None = None, progress: bool = True) -> tuple[Path, int, str]:
+    """Renders one store to ``out``; returns (path, frames, codec)."""
+    from tqdm import tqdm
+
+    replay = Replay(store, config, predictions)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        frames = (replay.frame(k) for k in tqdm(range(len(replay.frames)), unit="frame",
+                                                disable=not progress, desc=Path(store).name))
+        codec = write_video(frames, out, replay.size, config.fps)
+    finally:
+        replay.close()
+    return out, len(replay.frames), codec
+
+
+def _render_one(args):
+    store, out, config, predictions = args
+    return render(store, out, config, predictions, progress=False)
+
+
+def render_many(stores: list, out_dir: str | Path, config: RenderConfig, progress: bool = True) -> list:
+    """One video per store, in parallel processes (one per core)."""
+    from tqdm import tqdm
+
+    from sim.generate import cpu_process_pool
+
+    out_dir = Path(out_dir)
+    jobs = [(s, out_dir / (Path(s).name.removesuffix(".zarr") + ".mp4"), config, None) for s in stores]
+    with cpu_process_pool(min(len(jobs), os.cpu_count() or 1)) as pool, \
+            tqdm(total=len(jobs), unit="video", disable=not progress) as bar:
+        results = []
+        for r in pool.map(_render_one, jobs):
+            results.append(r)
+            bar.update(1)
+    return results

@@ -1,0 +1,91 @@
+"""Off-screen videos: real frames, the robot where its pose projects, decodable H.264 MP4s."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.cli import main
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    d = tmp_path_factory.mktemp("render")
+    for seed in (0, 1):
+        assert main(["generate", "--world", "maze64", "--steps", "2000", "--seed", str(seed), "--chunk-steps",
+                     "1000", "--out", str(d / f"maze64_seed{seed}.zarr"), "--quiet"]) == 0
+    assert main(["train", "--data", str(d / "maze64_seed0.zarr"), "--task", "location", "--seeds", "1",
+                 "--neurons", "8", "--folds", "2", "--out", str(d / "train"), "--quiet"]) == 0
+    return d
+
+
+def test_frames_show_the_robot_where_its_pose_projects(stores):
+    from analysis.render import RenderConfig, Replay
+
+    replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="top", rays=False), stores / "train")
+    try:
+        for k in (0, 150, 399):
+            frame = replay.frame(k)
+            assert frame.shape == (480, 640, 3) and frame.std() > 20          # not blank
+            row = replay.frames[k][0]
+            x, y, _ = replay.data["pose"][row]
+            px, py = replay.project(np.array([[x, y, replay.spec.robot.radius]]))[0].round().astype(int)
+            patch = frame[py - 1:py + 2, px - 1:px + 2].astype(float)
+            assert patch.mean() < 90, (k, px, py, patch.mean())              # the dark shell
+            floor = frame[py - 40:py + 40, px - 40:px + 40].astype(float)
+            assert floor.mean() > patch.mean() + 40
+        # with rays: the front ray (it hits a wall: blue) crosses the floor just ahead of the robot
+        rays = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="top"))
+        heading = replay.data["pose"][row][2]
+        ahead = np.array([[x + 0.16 * np.cos(heading), y + 0.16 * np.sin(heading), replay.spec.robot.radius]])
+        with_rays = rays.frame(k)
+        qx, qy = rays.project(ahead)[0].round().astype(int)
+        ray_pixels = with_rays[qy - 2:qy + 3, qx - 2:qx + 3].reshape(-1, 3).astype(int)
+        assert (ray_pixels[:, 2] > ray_pixels[:, 0] + 60).any(), ray_pixels
+        rays.close()
+        both = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="both"))
+        assert both.frame(10).shape == (480, 1280, 3)
+        both.close()
+    finally:
+        replay.close()
+
+
+def test_video_decodes_with_the_expected_frames(stores, capsys):
+    import imageio_ffmpeg
+
+    out = stores / "one.mp4"
+    assert main(["render", "--data", str(stores / "maze64_seed0.zarr"), "--predictions", str(stores / "train"),
+                 "--out", str(out), "--stride", "10", "--stop", "1500", "--quiet"]) == 0
+    assert "150 frames, h264" in capsys.readouterr().out
+    reader = imageio_ffmpeg.read_frames(str(out))
+    meta = next(reader)
+    assert tuple(meta["size"]) == (640, 480) and "h264" in meta["codec"]
+    frames = list(reader)
+    assert len(frames) == 150
+
+
+def test_batch_renders_every_store(stores, capsys):
+    out = stores / "videos"
+    assert main(["render", "--data", str(stores / "maze64_seed0.zarr"), str(stores / "maze64_seed1.zarr"),
+                 "--out", str(out), "--stride", "50", "--width", "320", "--height", "240", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["maze64_seed0.mp4", "maze64_seed1.mp4"]
+
+
+def test_bad_input(stores, tmp_path, capsys, monkeypatch):
+    np.savez(tmp_path / "a.npz", inputs=np.ones((10, 3), np.float32), event=np.zeros(10, int))
+    assert main(["import", str(tmp_path / "a.npz"), "--out", str(tmp_path / "a.zarr")]) == 0
+    capsys.readouterr()
+    assert main(["render", "--data", str(tmp_path / "a.zarr"), "--out", str(tmp_path / "a.mp4")]) == 2
+    assert "has no poses" in capsys.readouterr().err
+    assert main(["render", "--data", str(stores / "maze64_seed0.zarr"), "--width", "333",
+                 "--out", str(tmp_path / "b.mp4")]) == 2
+    assert "width = 333" in capsys.readouterr().err
+    assert not (tmp_path / "b.mp4").exists()
+
+    import ctypes.util
+
+    from analysis.render import RenderError, select_gl
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
+    with pytest.raises(RenderError, match="libosmesa6"):
+        select_gl()
