@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 from pathlib import Path
 
 import numpy as np
 
 from .experiments import PAPER_TARGETS
+from .train import csv_text
 
 DEVIATIONS = [
     "Simulator: MuJoCo (a sphere robot on a planar base, 17 MuJoCo rays, touch sites) instead of the "
@@ -86,14 +85,6 @@ def table1_markdown(rows: list[dict], trajectories: int, seeds: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _csv(rows: list[dict]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    return buf.getvalue()
-
-
 def ablation_markdown(rows: list[dict]) -> str:
     lines = ["Distance-only ablation (test error, mean ± sd over reservoirs, trajectory 0):", "",
              "| exp. | all 35 inputs | 17 distances | difference |", "|---:|---:|---:|---:|"]
@@ -127,7 +118,7 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
 
     rows = table1_rows(results)
     (out / "table1.md").write_text(table1_markdown(rows, trajectories, seeds))
-    (out / "table1.csv").write_text(_csv(rows))
+    (out / "table1.csv").write_text(csv_text(rows))
     (out / "ablation.md").write_text(ablation_markdown(ablation))
     checks = targets(rows, ablation, kidnap)
     rec = kidnap["recovery"]

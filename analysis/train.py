@@ -170,7 +170,8 @@ def summarise(grid, confusion: np.ndarray, reject: bool) -> tuple[list[dict], li
     return rows, summary
 
 
-def _csv(rows: list[dict]) -> str:
+def csv_text(rows: list[dict]) -> str:
+    """Rows of equal keys as CSV text (header from the first row)."""
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=list(rows[0]))
     writer.writeheader()
@@ -189,8 +190,8 @@ def write_results(out: str | Path, store: str | Path, config: TrainConfig, grid,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows, summary = summarise(grid, confusion, reject)
-    _write_atomic(out / "errors.csv", _csv(rows).encode())
-    _write_atomic(out / "summary.csv", _csv(summary).encode())
+    _write_atomic(out / "errors.csv", csv_text(rows).encode())
+    _write_atomic(out / "summary.csv", csv_text(summary).encode())
     meta = {"store": str(store), "config": dataclasses.asdict(config), "summary": summary}
     _write_atomic(out / "summary.json", json.dumps(meta, indent=1).encode())
     buf = io.BytesIO()
