@@ -153,8 +153,10 @@ def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajector
                             float(np.mean(dist)) if dist else None, figure)
 
 
-def run_ablation(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> list[dict]:
-    """Distance-only inputs (17 instead of 35) on exp. 3-5, trajectory 0."""
+def run_ablation(out: Path, scale: Scale, seeds: int, arch, full: dict[int, np.ndarray],
+                 key: int = 0) -> list[dict]:
+    """Distance-only inputs (17 instead of 35) on exp. 3-5, trajectory 0, beside ``full``:
+    the test errors (per seed) of all 35 inputs that ``run_experiment`` measured."""
     import jax
 
     import reservoir as R
@@ -167,14 +169,12 @@ def run_ablation(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> lis
             continue
         data = open_dataset(dataset_path(out, e.world, scale.steps(e), 0))
         task, classes = _task(e, data)
-        row = {"experiment": e.id}
-        for name, cols in (("all 35 inputs", slice(None)), ("17 distances", DISTANCE_INPUTS)):
-            inputs = np.asarray(data["inputs"], np.float32)[:, cols]
-            res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
-            confusion, _ = R.cross_validate(res, R.Hyperparameters(), inputs, classes, task, e.folds)
-            err = rates(confusion.sum(axis=2), False)["error"][0, :, 1]
-            row[name] = (float(err.mean()), float(err.std()))
-        rows.append(row)
+        inputs = np.asarray(data["inputs"], np.float32)[:, DISTANCE_INPUTS]
+        res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
+        confusion, _ = R.cross_validate(res, R.Hyperparameters(), inputs, classes, task, e.folds)
+        err = rates(confusion.sum(axis=2), False)["error"][0, :, 1]
+        rows.append({"experiment": e.id, "all 35 inputs": (float(full[e.id].mean()), float(full[e.id].std())),
+                     "17 distances": (float(err.mean()), float(err.std()))})
     return rows
 
 
@@ -233,7 +233,7 @@ def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1
     results = []
     for e in tqdm(EXPERIMENTS, desc="reservoirs (train + test)", unit="experiment", disable=not progress):
         results.append(run_experiment(out, e, scale, seeds, trajectories, arch, key))
-    ablation = run_ablation(out, scale, seeds, arch, key)
+    ablation = run_ablation(out, scale, seeds, arch, {r.experiment.id: r.test[0] for r in results}, key)
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
     paths = figures.write_all(out, results, kidnap)
     tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths)

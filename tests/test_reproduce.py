@@ -49,8 +49,10 @@ def test_table_numbers_are_the_trainings(run):
     from reservoir.metrics import rates
     from sim.dataset import open_dataset
 
-    out, _ = run
+    out, tables = run
     rows = {int(r["experiment"]): r for r in csv.DictReader(open(out / "table1.csv"))}
+    for a in tables["ablation"]:        # the ablation's full-input column is Table 1's test error
+        assert a["all 35 inputs"][0] == pytest.approx(float(rows[a["experiment"]]["test_error_mean"]), abs=1e-12)
     for e in EXPERIMENTS:
         data = open_dataset(dataset_path(out, e.world, TINY.steps(e), 0))
         if e.task == "events":
