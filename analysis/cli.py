@@ -8,6 +8,7 @@ the field and the value, and exit status 2; nothing already written is changed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import tomllib
@@ -142,10 +143,8 @@ def cmd_train(args) -> int:
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.overwrite:
         raise UserError(f"--out {args.out!r}: exists and is not empty; pass --overwrite to replace its results")
-    config = TrainConfig(task=args.task, seeds=args.seeds, folds=args.folds, key=args.key,
-                         neurons=args.neurons, spectral_radius=args.spectral_radius,
-                         input_scaling=args.input_scaling, leak_rate=args.leak_rate,
-                         bias_input=args.bias_input, ridge=args.ridge, chunk=args.chunk).validate()
+    fields = [f.name for f in dataclasses.fields(TrainConfig)]
+    config = TrainConfig(**{f: getattr(args, f) for f in fields if hasattr(args, f)}).validate()
     from tqdm import tqdm
 
     data = load_task_data(args.data, config.task)
@@ -241,21 +240,22 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--quiet", action="store_true", help="no progress bar")
     g.set_defaults(run=cmd_generate)
 
-    t = sub.add_parser("train", help="cross-validate reservoirs on a store (events or location)")
+    # options left out keep TrainConfig's defaults (the paper's configuration)
+    t = sub.add_parser("train", help="cross-validate reservoirs on a store (events or location)",
+                       argument_default=argparse.SUPPRESS)
     t.add_argument("--data", required=True, help="a store with resampled inputs and labels")
     t.add_argument("--task", choices=("events", "location"), required=True)
-    t.add_argument("--seeds", type=_positive_int, default=30, help="random reservoirs (default 30)")
-    t.add_argument("--folds", type=int, default=3, help="contiguous cross-validation folds (>= 2)")
-    t.add_argument("--key", type=_nonneg_int, default=0, help="PRNG key of the reservoirs")
-    t.add_argument("--neurons", type=_positive_int, default=400)
-    for name, default in (("spectral-radius", "0.95"), ("input-scaling", "1"), ("leak-rate", "1"),
-                          ("bias-input", "0"), ("ridge", "0")):
-        t.add_argument(f"--{name}", type=_floats, default=_floats(default),
-                       help=f"value or comma-separated grid (default {default})")
-    t.add_argument("--chunk", type=_positive_int, default=4096, help="samples harvested at once")
+    t.add_argument("--seeds", type=_positive_int, help="random reservoirs (default 30)")
+    t.add_argument("--folds", type=int, help="contiguous cross-validation folds, >= 2 (default 3)")
+    t.add_argument("--key", type=_nonneg_int, help="PRNG key of the reservoirs (default 0)")
+    t.add_argument("--neurons", type=_positive_int, help="reservoir size (default 400)")
+    for name in ("spectral-radius", "input-scaling", "leak-rate", "bias-input", "ridge"):
+        t.add_argument(f"--{name}", dest=name.replace("-", "_"), type=_floats,
+                       help="value or comma-separated grid (default: the paper's)")
+    t.add_argument("--chunk", type=_positive_int, help="samples harvested at once (default 4096)")
     t.add_argument("--out", required=True, help="output folder")
-    t.add_argument("--overwrite", action="store_true")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--overwrite", action="store_true", default=False)
+    t.add_argument("--quiet", action="store_true", default=False, help="no progress bar")
     t.set_defaults(run=cmd_train)
 
     r = sub.add_parser("reproduce", help="the paper end to end: datasets, Table 1, figures 3-5, report")

@@ -137,12 +137,10 @@ class Replay:
             z = np.where(obs[:, 2] > 0.5, self.C.OBSTACLE_HALF_HEIGHT, self.C.HIDDEN_Z)
             self.mj.mocap_pos[ids.obstacle_mocap] = np.c_[obs[:, :2], z]
         if len(ids.target_mocap) and "targets" in arrays:
-            vis = arrays["targets"][row]
-            h = self.spec.targets.half_size
-            pos = self.mj.mocap_pos[ids.target_mocap]
+            visible = arrays["targets"][row] > 0.5
             xy = np.asarray(self.spec.target_points, np.float64).reshape(-1, 2)
-            self.mj.mocap_pos[ids.target_mocap] = np.c_[xy, np.where(vis > 0.5, h, self.C.HIDDEN_Z)] \
-                if len(pos) else pos
+            z = np.where(visible, self.spec.targets.half_size, self.C.HIDDEN_Z)
+            self.mj.mocap_pos[ids.target_mocap] = np.c_[xy, z]
         mujoco.mj_kinematics(self.model, self.mj)
         return pose
 

@@ -26,6 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from reservoir.config import Architecture, Hyperparameters
+
 TASKS = {"events": "event", "location": "location"}
 
 
@@ -39,12 +41,13 @@ class TrainConfig:
     seeds: int = 30
     folds: int = 3
     key: int = 0                         # the reservoirs come from jax.random.PRNGKey(key)
-    neurons: int = 400
-    spectral_radius: tuple[float, ...] = (0.95,)
-    input_scaling: tuple[float, ...] = (1.0,)
-    leak_rate: tuple[float, ...] = (1.0,)
-    bias_input: tuple[float, ...] = (0.0,)
-    ridge: tuple[float, ...] = (0.0,)
+    neurons: int = Architecture().n_neurons
+    # grids of hyperparameter values; the defaults are the paper's (reservoir.config)
+    spectral_radius: tuple[float, ...] = (Hyperparameters().spectral_radius,)
+    input_scaling: tuple[float, ...] = (Hyperparameters().input_scaling,)
+    leak_rate: tuple[float, ...] = (Hyperparameters().leak_rate,)
+    bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
+    ridge: tuple[float, ...] = (Hyperparameters().ridge,)
     chunk: int = 4096
 
     def validate(self) -> "TrainConfig":

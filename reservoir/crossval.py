@@ -219,6 +219,12 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
         return done(confusion, readouts)
 
 
+def _point(hyper: Hyperparameters) -> Hyperparameters:
+    """One hyperparameter point, checked, as float32 scalars."""
+    validate_hyperparameters(hyper)
+    return Hyperparameters(*(jnp.float32(v) for v in hyper))
+
+
 @partial(jax.jit, static_argnames=("task", "vectorize"))
 def _fit_all(res, hyper, u, classes, task, vectorize):
     def one(r):
@@ -234,8 +240,7 @@ def fit_readouts(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarr
     ``hyper`` is one point (scalars). For data that fits in memory; the kidnapping test
     trains this way on a whole dataset and tests on fresh trajectories.
     """
-    validate_hyperparameters(hyper)
-    h = Hyperparameters(*(jnp.float32(v) for v in hyper))
+    h = _point(hyper)
     with jax.enable_x64(True):
         return np.asarray(_fit_all(reservoirs, h, jnp.asarray(inputs, jnp.float32),
                                    jnp.asarray(np.asarray(classes), jnp.int32), task, default_vectorize()))
@@ -258,8 +263,7 @@ def predict(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, r
             task: Task) -> tuple[np.ndarray, np.ndarray]:
     """Outputs (S, T, n_outputs) and winner-take-all classes (S, T) of S reservoirs, each with
     its readout (S, N + 1, n_outputs), driven from the zero state by ``inputs``."""
-    validate_hyperparameters(hyper)
-    h = Hyperparameters(*(jnp.float32(v) for v in hyper))
+    h = _point(hyper)
     with jax.enable_x64(True):
         out, cls = _predict(reservoirs, h, jnp.asarray(inputs, jnp.float32), jnp.asarray(readouts), task,
                             default_vectorize())
