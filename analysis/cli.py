@@ -68,8 +68,10 @@ def cmd_generate(args) -> int:
         value = getattr(args, key)
         if value is not None:
             data[key] = value
-    if args.no_full_rate:
-        data["full_rate"] = False
+    if args.full_rate is not None:
+        data["full_rate"] = args.full_rate
+    elif args.batch > 1:
+        data.setdefault("full_rate", False)     # full-rate data is off by default in batch
     if args.no_noise:
         data["noise"] = False
     if args.kidnap:
@@ -80,6 +82,9 @@ def cmd_generate(args) -> int:
         path = generate(config, out, overwrite=args.overwrite, progress=not args.quiet)
         print(f"wrote {path}")
         return 0
+    from sim.determinism import deterministic_gpu
+
+    deterministic_gpu()
     from sim.generate import generate_batch
 
     paths = generate_batch(config, out, args.batch, backend=args.backend, overwrite=args.overwrite,
@@ -227,7 +232,8 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--config", help="TOML file with rollout settings ([rollout] table)")
     g.add_argument("--kidnap", action="append", metavar="STEP:LOCATION",
                    help="move the robot to a location point at a step (repeatable)")
-    g.add_argument("--no-full-rate", action="store_true", help="store resampled data only")
+    g.add_argument("--full-rate", action=argparse.BooleanOptionalAction, default=None,
+                   help="also store every control step (default: on for one rollout, off for a batch)")
     g.add_argument("--no-noise", action="store_true", help="no Gaussian noise on distances")
     g.add_argument("--backend", choices=("c", "mjx", "auto"), default="auto",
                    help="c: C MuJoCo, one process per core; mjx: one vmapped batch (GPU); "

@@ -316,7 +316,7 @@ def render_many(stores: list, out_dir: str | Path, config: RenderConfig, progres
     """One video per store, in parallel processes (one per core)."""
     from tqdm import tqdm
 
-    from sim.generate import cpu_process_pool
+    from sim.processes import cpu_process_pool
 
     out_dir = Path(out_dir)
     jobs = [(s, out_dir / (Path(s).name.removesuffix(".zarr") + ".mp4"), config, None) for s in stores]

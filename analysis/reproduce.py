@@ -79,7 +79,8 @@ def _generate(job) -> str:
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> None:
     from sim.config import RolloutConfig
-    from sim.generate import cpu_process_pool, default_backend, generate_batch
+    from sim.generate import default_backend, generate_batch
+    from sim.processes import cpu_process_pool
 
     jobs = generation_jobs(out, scale, trajectories)
     if default_backend(trajectories) == "mjx":   # many trajectories on a GPU: one MJX batch per world

@@ -1,11 +1,15 @@
 """Env-steps per second: C MuJoCo on all cores against MJX at batch sizes 1 to 65536.
 
 Everything a dataset needs is computed: controller, distances, colours, contacts,
-labels, dynamic obstacles, and the on-device resampling; nothing is written (the
-streaming rate is another row to add). Prints one table, measured in one run:
+labels, dynamic obstacles, and the on-device resampling. The streaming rows run
+``generate_batch`` (one Zarr store per element, written by worker processes while the
+device computes the next chunk) against the raw rollout rate of the same batch and
+chunk length; their rate counts the chunks after the first (the first carries the
+compilation and the stores' creation). Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
-                            [--steps 500] [--out bench/results/rollout-<card>.md]
+                            [--steps 500] [--stream-batch 4096] [--stream-chunk 10000]
+                            [--stream-chunks 4] [--out bench/results/rollout-<card>.md]
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import shutil
+import tempfile
 import time
 from pathlib import Path
 
@@ -21,7 +27,9 @@ import jax
 from sim.backend_c import rollout_c
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
-from sim.generate import cpu_process_pool
+from sim.determinism import deterministic_gpu
+from sim.generate import generate_batch
+from sim.processes import cpu_process_pool
 from sim.world import make_world
 
 
@@ -68,14 +76,37 @@ def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
     return batch * steps / best, compile_s
 
 
+def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str) -> float:
+    """env-steps/s of ``generate_batch`` to disk over the chunks after the first."""
+    config = RolloutConfig(world=world_name, steps=chunk * chunks, chunk_steps=chunk, full_rate=False)
+    out = tempfile.mkdtemp(dir=root)
+    marks: list[float] = []
+    try:
+        generate_batch(config, out, batch, backend="mjx", progress=False,
+                       on_chunk=lambda index: marks.append(time.perf_counter()))
+        end = time.perf_counter()
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    return batch * chunk * (chunks - 1) / (end - marks[0])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--worlds", nargs="*", default=["maze64", "maze64_moving"])
     parser.add_argument("--batches", nargs="*", type=int, default=[1, 256, 4096, 16384, 65536])
     parser.add_argument("--steps", type=int, default=500, help="steps per MJX measurement")
     parser.add_argument("--cpu-steps", type=int, default=5000, help="steps per C rollout (x1000)")
+    parser.add_argument("--stream-batch", type=int, nargs="*", default=[4096],
+                        help="batch sizes of the streaming rows (none: skip them)")
+    parser.add_argument("--stream-chunk", type=int, default=10_000, help="steps per streamed chunk")
+    parser.add_argument("--stream-chunks", type=int, default=4, help="chunks per streamed run (>= 2)")
+    parser.add_argument("--stream-dir", default=tempfile.gettempdir(), help="where streamed stores go")
+    parser.add_argument("--nondeterministic", action="store_true",
+                        help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
     parser.add_argument("--out")
     args = parser.parse_args()
+    if not args.nondeterministic:
+        deterministic_gpu()
     cores = os.cpu_count() or 1
     device = jax.devices()[0].device_kind
     rows = []
@@ -88,8 +119,17 @@ def main() -> None:
             rate, compile_s = mjx_rate(world, args.steps, batch)
             rows.append((name, f"MJX ({device})", batch, rate, compile_s, rate / c))
             print(rows[-1], flush=True)
+        for batch in args.stream_batch:
+            raw, compile_s = mjx_rate(world, args.stream_chunk, batch)
+            rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, raw", batch, raw, compile_s, raw / c))
+            print(rows[-1], flush=True)
+            rate = stream_rate(name, batch, args.stream_chunk, args.stream_chunks, args.stream_dir)
+            rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, streamed to stores "
+                               f"({rate / raw:.0%} of raw)", batch, rate, None, rate / c))
+            print(rows[-1], flush=True)
     lines = [f"env-steps/s, {device}, {cores} CPU cores ({platform.processor() or platform.machine()}), "
-             f"jax {jax.__version__}; MJX chunks of {args.steps} steps, C rollouts of {args.cpu_steps}", "",
+             f"jax {jax.__version__}; MJX chunks of {args.steps} steps, C rollouts of {args.cpu_steps}; "
+             f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}", "",
              "| world | backend | batch | env-steps/s | compile s | x C (all cores) |",
              "|---|---|---:|---:|---:|---:|"]
     for name, backend, batch, rate, compile_s, ratio in rows:

@@ -138,18 +138,30 @@ class MjxRollout:
 
     def _chunk(self, m, p, start_state, carry, keys, start, kidnap, steering, length: int,
                full_rate: bool):
+        """A scan over the chunk's resampling blocks, each an inner scan over ``factor`` steps
+        resampled to one sample at once: device memory holds one block of full-rate records
+        per element (plus the chunk's samples), not the chunk's full-rate records, unless
+        ``full_rate`` asks for them."""
         factor = self.config.resample_factor
-        world = self.world
+        n_blocks = length // factor
+        spec = self.world.spec
+        step = partial(self._step, m, p, start_state)
+        per_block = jax.tree.map(lambda x: x.reshape((n_blocks, factor) + x.shape[1:]), (kidnap, steering))
 
         def one(carry_b, key):
-            noise = block_noise(key, start // factor, length // factor, factor, self.n_obstacles)
-            carry_b, (records, resets) = jax.lax.scan(
-                partial(self._step, m, p, start_state), carry_b,
-                (noise.distance, noise.wander, noise.blink, kidnap, steering))
-            full = dict(zip(A.StepRecord._fields, records))
-            resampled = resample_records(jnp, full, factor, len(world.spec.location_points),
-                                         len(world.spec.events))
-            return carry_b, (full if full_rate else None, resampled, resets)
+            def block(carry_b, xs):
+                b, (kidnap_b, steering_b) = xs
+                noise = block_noise(key, start // factor + b, 1, factor, self.n_obstacles)
+                carry_b, (records, resets) = jax.lax.scan(
+                    step, carry_b, (noise.distance, noise.wander, noise.blink, kidnap_b, steering_b))
+                full = dict(zip(A.StepRecord._fields, records))
+                sample = resample_records(jnp, full, factor, len(spec.location_points), len(spec.events))
+                sample = jax.tree.map(lambda x: x[0], sample)
+                return carry_b, (full if full_rate else None, sample, resets)
+
+            carry_b, (full, resampled, resets) = jax.lax.scan(block, carry_b, (jnp.arange(n_blocks), per_block))
+            flat = partial(jax.tree.map, lambda x: x.reshape((length,) + x.shape[2:]))
+            return carry_b, (None if full is None else flat(full), resampled, flat(resets))
 
         return jax.vmap(one)(carry, keys)
 

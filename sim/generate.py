@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 
 import numpy as np
@@ -12,13 +13,16 @@ from pathlib import Path
 from tqdm import tqdm
 
 from .backend_c import rollout_c
+from .batch_store import BatchStoreWriter
 from .config import RolloutConfig
+from .processes import cpu_process_pool
 from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
 VERSIONED = ("rcnav", "mujoco", "mujoco-mjx", "jax", "numpy", "zarr", "dm-control")
 
 
+@functools.cache
 def versions() -> dict[str, str]:
     out = {}
     for name in VERSIONED:
@@ -36,14 +40,14 @@ def store_attrs(world: SimWorld, config: RolloutConfig, backend: str) -> dict:
             "n_locations": len(world.spec.location_points), "n_events": len(world.spec.events)}
 
 
-def _writer(world: SimWorld, config: RolloutConfig, out, backend: str, overwrite: bool) -> StoreWriter:
+def _writer_kwargs(world: SimWorld, config: RolloutConfig, backend: str, overwrite: bool) -> dict:
+    """``StoreWriter`` arguments of a rollout store."""
     p = world.params
     dims = {"input": 35, "ray": 17, "pose_component": 3, "obstacle": p.obstacle_p0.shape[0],
             "obstacle_state": 3, "target": p.target_xy.shape[0]}
-    return StoreWriter(out, steps=config.steps, chunk_steps=config.chunk_steps,
-                       factor=config.resample_factor, dims=dims,
-                       attrs=store_attrs(world, config, backend), full_rate=config.full_rate,
-                       overwrite=overwrite)
+    return dict(steps=config.steps, chunk_steps=config.chunk_steps, factor=config.resample_factor,
+                dims=dims, attrs=store_attrs(world, config, backend), full_rate=config.full_rate,
+                overwrite=overwrite)
 
 
 def store_name(world: str, seed: int) -> str:
@@ -63,7 +67,7 @@ def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
     """
     world = world or make_world(config.world, config.resample_factor)
     config.validate(len(world.spec.location_points))
-    writer = _writer(world, config, out, "c", overwrite)
+    writer = StoreWriter(out, **_writer_kwargs(world, config, "c", overwrite))
     start_chunk = writer.committed // config.chunk_steps     # > 0 when resuming
     try:
         with tqdm(total=config.steps, initial=writer.committed, unit="step", unit_scale=True,
@@ -84,38 +88,6 @@ def _generate_one(args) -> str:
     return str(generate(config, out, overwrite=overwrite, progress=False))
 
 
-def cpu_process_pool(workers: int):
-    """A pool of spawned processes for C-backend rollouts whose JAX stays on the CPU.
-
-    On a GPU machine every child would otherwise claim most of the GPU's memory for its
-    own JAX client (and fail); the C backend's noise is small work for the CPU.
-    """
-    import multiprocessing
-    import os
-    from concurrent.futures import ProcessPoolExecutor
-
-    class _Pool(ProcessPoolExecutor):
-        def __init__(self):
-            # the children are spawned lazily; they inherit the environment at that moment
-            self._saved = os.environ.get("JAX_PLATFORMS")
-            os.environ["JAX_PLATFORMS"] = "cpu"
-            super().__init__(workers, mp_context=multiprocessing.get_context("spawn"))
-
-        def _restore(self):
-            if self._saved is None:
-                os.environ.pop("JAX_PLATFORMS", None)
-            else:
-                os.environ["JAX_PLATFORMS"] = self._saved
-
-        def shutdown(self, *args, **kwargs):
-            try:
-                super().shutdown(*args, **kwargs)
-            finally:
-                self._restore()
-
-    return _Pool()
-
-
 def default_backend(batch: int) -> str:
     """``mjx`` for large batches on a GPU, ``c`` (processes over the cores) otherwise."""
     import jax
@@ -124,12 +96,16 @@ def default_backend(batch: int) -> str:
 
 
 def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, backend: str = "auto",
-                   overwrite: bool = False, progress: bool = True) -> list[Path]:
+                   overwrite: bool = False, progress: bool = True,
+                   writers: int | None = None, on_chunk=None) -> list[Path]:
     """Generates ``batch`` rollouts, seeds ``config.seed .. config.seed + batch - 1``, one store
     each: ``out_dir/<world>_seed<seed>.zarr``.
 
     Args:
       backend: ``c`` (one process per core), ``mjx`` (one vmapped batch), or ``auto``.
+      writers: with ``mjx``, processes writing the stores (0: this process); by default none
+        below a batch of 64, else one per core but one.
+      on_chunk: called with the chunk index once a chunk is handed to the writers (mjx).
     """
     import os
 
@@ -152,7 +128,6 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
         if batch == 1:
             return [generate(configs[0], paths[0], overwrite=overwrite, progress=progress, world=world)]
         workers = min(batch, os.cpu_count() or 1)
-        # spawn, not fork: forking a process in which JAX runs threads can deadlock the children
         with cpu_process_pool(workers) as pool, \
                 tqdm(total=batch, unit="rollout", disable=not progress, desc=f"{world.spec.name} c") as bar:
             for _ in pool.map(_generate_one, [(c, p, overwrite) for c, p in zip(configs, paths)]):
@@ -160,28 +135,28 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
         return paths
     from .backend_mjx import rollout_mjx
 
-    writers = []
+    # writer processes: one per core but one (the parent feeds the device)
+    if writers is None:
+        writers = 0 if batch < 64 else max(1, min(32, (os.cpu_count() or 2) - 1))
+    stores = BatchStoreWriter([(p, _writer_kwargs(world, c, "mjx", overwrite))
+                               for c, p in zip(configs, paths)], writers)
     try:
-        for c, p in zip(configs, paths):
-            writers.append(_writer(world, c, p, "mjx", overwrite))
         # Resume: the stores of a batch commit one after another, so a kill can leave them
         # one chunk apart; all continue from the earliest commit (each keeps two carries).
-        done = min(w.committed for w in writers)
-        carries = [w.carry if w.committed == done else w.rewind(done) for w in writers]
+        done = min(stores.committed)
+        carries = stores.align(done)
         start_chunk = done // config.chunk_steps
         with tqdm(total=config.steps * batch, initial=done * batch, unit="step", unit_scale=True,
                   disable=not progress, desc=f"{world.spec.name} mjx x{batch}") as bar:
             for chunk in rollout_mjx(world, config, batch, start_chunk, carries if done else None):
                 start = chunk.index * config.chunk_steps
-                for b, writer in enumerate(writers):
-                    writer.write_chunk(chunk.index, {k: v[b] for k, v in chunk.resampled.items()},
-                                       {k: v[b] for k, v in chunk.full.items()} if chunk.full else None,
-                                       chunk.carry[b], (start + np.flatnonzero(chunk.resets[b])).tolist())
+                stores.write_chunk(chunk.index, chunk.resampled, chunk.full, chunk.carry,
+                                   [(start + np.flatnonzero(r)).tolist() for r in chunk.resets])
                 bar.update(chunk.resets.shape[1] * batch)
-        for writer in writers:
-            writer.finish()
+                if on_chunk is not None:
+                    on_chunk(chunk.index)
+            stores.finish()
     except BaseException:
-        for writer in writers:
-            writer.abort()
+        stores.abort()
         raise
     return paths

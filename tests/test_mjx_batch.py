@@ -12,8 +12,8 @@ import pytest
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
 from sim.dataset import open_dataset
-from sim.generate import generate_batch
-from sim.store import StoreWriter
+from sim.generate import generate_batch, store_name
+from sim.store import StoreExistsError, StoreWriter
 
 CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
 
@@ -60,3 +60,24 @@ def test_killed_batch_resumes_bit_identical(tmp_path, monkeypatch):
     for a, b in zip(paths, reference):
         assert digest(a) == digest(b)
         assert open_dataset(a).attrs["physics_resets"] == []
+
+
+def test_writer_processes_write_the_same_bytes(tmp_path):
+    """Stores written by worker processes (as on a GPU machine) equal those written here."""
+    here = generate_batch(CFG, tmp_path / "here", 2, backend="mjx", progress=False, writers=0)
+    workers = generate_batch(CFG, tmp_path / "workers", 2, backend="mjx", progress=False, writers=2)
+    for a, b in zip(here, workers):
+        assert digest(a) == digest(b)
+        assert not list(b.glob("rcnav_carry_*")) and open_dataset(b).complete
+
+
+def test_writer_process_error_reaches_the_caller(tmp_path):
+    """A store a worker process cannot open fails the call with the store's own error."""
+    out = tmp_path / "out"
+    out.mkdir()
+    stranger = out / store_name(CFG.world, CFG.seed + 1)
+    stranger.mkdir()
+    (stranger / "notes.txt").write_text("mine")
+    with pytest.raises(StoreExistsError, match="cannot be resumed"):
+        generate_batch(CFG, out, 2, backend="mjx", progress=False, writers=2)
+    assert [p.name for p in stranger.iterdir()] == ["notes.txt"]
