@@ -26,7 +26,7 @@ install() {
 main_job() {
   mkdir -p runs/main
   .venv/bin/rcnav show-world maze64 --out runs/main/maze64.png --overwrite
-  .venv/bin/rcnav reproduce --quick --out runs/main/reproduce
+  .venv/bin/rcnav reproduce --quick --videos --out runs/main/reproduce
   echo "main job done: runs/main/ (report: runs/main/reproduce/report.md)"
 }
 

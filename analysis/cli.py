@@ -176,12 +176,13 @@ def cmd_reproduce(args) -> int:
     if args.trajectories < 1:
         raise UserError(f"--trajectories {args.trajectories}: must be >= 1")
     tables = reproduce(args.out, QUICK_SCALE if args.quick else PAPER_SCALE, trajectories=args.trajectories,
-                       seeds=args.seeds, progress=not args.quiet)
+                       seeds=args.seeds, progress=not args.quiet, videos=args.videos)
     print(Path(args.out, "table1.md").read_text())
     missed = [name for name, ok, _ in tables["targets"] if not ok]
     print(f"targets met: {len(tables['targets']) - len(missed)} of {len(tables['targets'])}"
           + (f" (not met: {'; '.join(missed)})" if missed else ""))
-    print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, figure3-5 PNGs")
+    print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, figure3-5 PNGs"
+          + (", videos/*.mp4" if args.videos else ""))
     return 0
 
 
@@ -269,6 +270,8 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="the same pipeline at a smaller scale")
     r.add_argument("--trajectories", type=int, default=1, help="trajectory seeds per experiment")
     r.add_argument("--seeds", type=_positive_int, help="reservoirs per experiment (default 30; quick 5)")
+    r.add_argument("--videos", action="store_true",
+                   help="also a short top-view video per experiment and one of a kidnapping (videos/)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(run=cmd_reproduce)
 
@@ -318,7 +321,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     from analysis.render import RenderError, select_gl
 
-    if args.command == "render":     # before anything imports MuJoCo: it reads MUJOCO_GL once
+    if args.command == "render" or getattr(args, "videos", False):   # a clear error before any work
         try:
             select_gl()
         except RenderError as exc:

@@ -11,31 +11,13 @@ through imageio-ffmpeg's ffmpeg) that browsers play; OpenCV's ``mp4v`` is the fa
 
 from __future__ import annotations
 
-import ctypes.util
 import dataclasses
 import os
 from pathlib import Path
 
 import numpy as np
 
-
-class RenderError(RuntimeError):
-    """A video that cannot be made; the message names the store, option or library."""
-
-
-def select_gl() -> str:
-    """Sets ``MUJOCO_GL`` before MuJoCo's renderer is imported: osmesa, else egl."""
-    wanted = os.environ.get("MUJOCO_GL")
-    if wanted in (None, "", "osmesa"):
-        if ctypes.util.find_library("OSMesa"):
-            os.environ["MUJOCO_GL"] = "osmesa"
-            return "osmesa"
-        if wanted == "osmesa" or not ctypes.util.find_library("EGL"):
-            raise RenderError("off-screen rendering needs libOSMesa (Debian: apt-get install libosmesa6) "
-                              "or libEGL; neither was found")
-        os.environ["MUJOCO_GL"] = "egl"
-        return "egl"
-    return wanted
+from .offscreen import OffscreenView, RenderError, select_gl
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,11 +82,14 @@ class Replay:
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, config.height)
         self.mj = mujoco.MjData(self.model)
         self.rays = RayCaster(self.world)
-        self.renderer = mujoco.Renderer(self.model, config.height, config.width)
-        self.option = mujoco.MjvOption()
-        self.option.sitegroup[C.GROUP_MARKER] = 1
-        for group in (C.GROUP_FLOOR, C.GROUP_WALL, C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT):
-            self.option.geomgroup[group] = 1        # MuJoCo shows groups 0-2 only by default
+        self.view = OffscreenView(self.model, config.width, config.height)
+        # everything (the follow view), the static part (the top view's background, rendered
+        # once) and the moving part (the top view's per-frame layer)
+        self.option = _option(C, (C.GROUP_FLOOR, C.GROUP_WALL, C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT),
+                              markers=True)
+        self.static_option = _option(C, (C.GROUP_FLOOR, C.GROUP_WALL), markers=True)
+        self.moving_option = _option(C, (C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT), markers=False)
+        self.background = None
         self.C = C
         self.points = np.asarray(self.spec.location_points, np.float64).reshape(-1, 2)
         self.predicted = self.outputs = None
@@ -163,7 +148,7 @@ class Replay:
 
     def _add_line(self, a, b, rgba, width=2.0):
         import mujoco
-        scn = self.renderer.scene
+        scn = self.view.scene
         if scn.ngeom >= scn.maxgeom:
             return
         g = scn.geoms[scn.ngeom]
@@ -175,7 +160,7 @@ class Replay:
 
     def _add_marker(self, xy, rgba, size=0.06):
         import mujoco
-        scn = self.renderer.scene
+        scn = self.view.scene
         if scn.ngeom >= scn.maxgeom:
             return
         g = scn.geoms[scn.ngeom]
@@ -185,7 +170,7 @@ class Replay:
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """Pixel (x, y) of world points (N, 3) in the last rendered view."""
-        cam = self.renderer.scene.camera[0]
+        cam = self.view.scene.camera[0]
         pos, fwd, up = np.array(cam.pos), np.array(cam.forward), np.array(cam.up)
         right = np.cross(fwd, up)
         v = np.asarray(points, np.float64) - pos
@@ -197,12 +182,35 @@ class Replay:
         py = (cam.frustum_top - y) / (cam.frustum_top - cam.frustum_bottom) * self.config.height
         return np.stack([px, py], axis=-1)
 
+    def _top_background(self, pose):
+        """The top view's static part (floor, walls, location markers and numbers) and its depth,
+        rendered once: the camera does not move and nothing in it does."""
+        import cv2
+        if self.background is None:
+            self.view.update_scene(self.mj, self._camera("top", pose), self.static_option)
+            rgb, depth = self.view.render(depth=True)
+            rgb, depth = rgb.copy(), depth.copy()
+            if len(self.points):
+                pix = self.project(np.c_[self.points, np.full(len(self.points), 0.002)])
+                for i, (x, y) in enumerate(pix):
+                    cv2.putText(rgb, str(i), (int(x) + 4, int(y) - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
+                                (20, 90, 20), 1, cv2.LINE_AA)
+            self.background = rgb, depth
+        return self.background
+
     def render_view(self, view: str, frame: tuple[int, int, int]) -> np.ndarray:
+        """One view of one frame. The top view is the static background with the moving layer
+        (robot, obstacles, targets, rays, predicted location) rendered over it where that layer
+        is nearer the camera (MuJoCo's depth buffer): the same pixels as rendering everything,
+        at the cost of the few moving geoms only."""
         import cv2
         row, step, sample = frame
         pose = self._set_state(row)
         dist, geom = self.rays.cast(self.mj)
-        self.renderer.update_scene(self.mj, self._camera(view, pose), self.option)
+        if view == "top":
+            background, background_depth = self._top_background(pose)
+        self.view.update_scene(self.mj, self._camera(view, pose),
+                               self.moving_option if view == "top" else self.option)
         r = self.spec.robot.radius
         angles = pose[2] + np.radians(self.C.RAY_ANGLES_DEG)
         reach = np.where(geom >= 0, dist, r + self.spec.sensors.range)
@@ -216,18 +224,21 @@ class Replay:
             p = int(self.predicted[sample])
             right = p == int(self.truth[sample])
             self._add_marker(self.points[p], (0.1, 0.8, 0.1, 0.9) if right else (0.9, 0.1, 0.1, 0.9))
-        frame = np.ascontiguousarray(self.renderer.render())
-        if view == "top" and len(self.points):
-            pix = self.project(np.c_[self.points, np.full(len(self.points), 0.002)])
-            for i, (x, y) in enumerate(pix):
-                cv2.putText(frame, str(i), (int(x) + 3, int(y) - 3), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
-                            (20, 90, 20), 1, cv2.LINE_AA)
+        if view == "top":
+            rgb, depth = self.view.render(depth=True)
+            nearer = (depth > background_depth).view(np.uint8)        # larger depth is nearer
+            frame = background.copy()
+            cv2.copyTo(np.ascontiguousarray(rgb), nearer, frame)
+        else:
+            frame = self.view.render().copy()
         lines = [f"{self.spec.name}  step {step}  t = {step * self.spec.timestep:.1f} s  sample {sample}"]
         if self.predicted is not None and sample < len(self.predicted):
             lines.append(f"{self.task}: true {int(self.truth[sample])}  predicted {int(self.predicted[sample])}"
                          + ("" if right is None else ("  (right)" if right else "  (wrong)")))
-        for k, text in enumerate(lines):
-            cv2.putText(frame, text, (8, 18 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        for k, text in enumerate(lines):       # dark text on a light outline: legible on any background
+            for colour, thickness in (((255, 255, 255), 3), ((0, 0, 0), 1)):
+                cv2.putText(frame, text, (8, 18 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, thickness,
+                            cv2.LINE_AA)
         if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
             self._event_bars(frame, self.outputs[sample])
         return frame
@@ -255,7 +266,19 @@ class Replay:
         return (self.config.width * (2 if self.config.view == "both" else 1), self.config.height)
 
     def close(self):
-        self.renderer.close()
+        self.view.close()
+
+
+def _option(C, geomgroups, markers: bool):
+    """A visual option showing these geom groups, and the marker sites if ``markers``."""
+    import mujoco
+    option = mujoco.MjvOption()
+    option.geomgroup[:] = 0                 # MuJoCo shows groups 0-2 by default
+    option.sitegroup[:] = 0
+    for group in geomgroups:
+        option.geomgroup[group] = 1
+    option.sitegroup[C.GROUP_MARKER] = int(markers)
+    return option
 
 
 def _has_group(store, group: str) -> bool:
@@ -270,9 +293,10 @@ def write_video(frames, path: Path, size: tuple[int, int], fps: int) -> str:
         imageio_ffmpeg = None
     tmp = path.with_name(path.stem + ".partial" + path.suffix)
     if imageio_ffmpeg is not None:
+        # one encoder thread: the other core renders the next frames (measured faster on 2 cores)
         writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps, codec="libx264", pix_fmt_in="rgb24",
                                              pix_fmt_out="yuv420p", quality=None, bitrate=None,
-                                             output_params=["-crf", "23", "-preset", "veryfast"],
+                                             output_params=["-crf", "23", "-preset", "veryfast", "-threads", "1"],
                                              macro_block_size=2)
         writer.send(None)
         for f in frames:
@@ -312,14 +336,13 @@ def _render_one(args):
     return render(store, out, config, predictions, progress=False)
 
 
-def render_many(stores: list, out_dir: str | Path, config: RenderConfig, progress: bool = True) -> list:
-    """One video per store, in parallel processes (one per core)."""
+def render_jobs(jobs: list[tuple], progress: bool = True) -> list:
+    """Renders ``(store, out, RenderConfig, predictions or None)`` jobs in parallel processes
+    (one per core); returns their (path, frames, codec)."""
     from tqdm import tqdm
 
     from sim.processes import cpu_process_pool
 
-    out_dir = Path(out_dir)
-    jobs = [(s, out_dir / (Path(s).name.removesuffix(".zarr") + ".mp4"), config, None) for s in stores]
     with cpu_process_pool(min(len(jobs), os.cpu_count() or 1)) as pool, \
             tqdm(total=len(jobs), unit="video", disable=not progress) as bar:
         results = []
@@ -327,3 +350,10 @@ def render_many(stores: list, out_dir: str | Path, config: RenderConfig, progres
             results.append(r)
             bar.update(1)
     return results
+
+
+def render_many(stores: list, out_dir: str | Path, config: RenderConfig, progress: bool = True) -> list:
+    """One video per store, ``out_dir/<store name>.mp4``, in parallel processes."""
+    out_dir = Path(out_dir)
+    return render_jobs([(s, out_dir / (Path(s).name.removesuffix(".zarr") + ".mp4"), config, None)
+                        for s in stores], progress)

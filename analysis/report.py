@@ -113,7 +113,8 @@ def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
     return out
 
 
-def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures) -> dict:
+def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures,
+              videos: dict | None = None) -> dict:
     from sim.generate import versions
 
     rows = table1_rows(results)
@@ -132,8 +133,15 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
     lines += ["", "## Figures", "",
               "- Figure 3 (events, exp. 1-2): " + f"![]({Path(figures['figure3']).name})",
               "- Figure 4 (occupancy grids, exp. 3-5): " + f"![]({Path(figures['figure4']).name})",
-              "- Figure 5 (kidnapping): " + f"![]({Path(figures['figure5']).name})", "",
-              "## Kidnapping", "",
+              "- Figure 5 (kidnapping): " + f"![]({Path(figures['figure5']).name})", ""]
+    if videos:
+        lines += ["## Videos", "",
+                  "Top view of trajectory 0 with reservoir seed 0's cross-validated predictions "
+                  "(predicted location green when right, red when wrong; event outputs as bars):", ""]
+        lines += [f"- {'kidnapping' if name == 'kidnap' else 'exp. ' + name.removeprefix('exp')}: "
+                  f"[{Path(path).relative_to(out)}]({Path(path).relative_to(out)})" for name, path in videos.items()]
+        lines += [""]
+    lines += ["## Kidnapping", "",
               f"{kidnap['kidnaps']} kidnappings between locations {kidnap['locations'][0]} and "
               f"{kidnap['locations'][1]} x {kidnap['seeds']} reservoirs: median "
               f"{kidnap['median']} resampled steps to the first correct prediction"

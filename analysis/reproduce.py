@@ -5,7 +5,9 @@ kidnapping trajectories with the C backend, one process per core (or MJX for lar
 batches on a GPU, as ``backend=auto`` picks); (2) cross-validate the paper's reservoir
 and the memoryless baseline (spectral radius 0) on each, in one vmapped program;
 (3) the distance-only ablation on exp. 3-5; (4) the kidnapping test; (5) tables,
-figures and ``report.md``.
+figures and ``report.md``; with ``videos``, (6) a short top-view video per experiment
+(trajectory 0 with reservoir seed 0's cross-validated predictions) and one around the
+first kidnapping, rendered in parallel processes.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from .experiments import (ABLATION_EXPERIMENTS, DISTANCE_INPUTS, EXPERIMENTS, PA
                           Scale)
 
 PAPER_RADIUS, BASELINE_RADIUS = 0.95, 0.0
+VIDEO_FRAMES = 600          # per video: 20 s at 30 frames/s, a frame per resampled step
 
 
 @dataclasses.dataclass
@@ -199,7 +202,8 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
     for t in range(k.trajectories):
         trial = open_dataset(kidnap_path(out, scale, k.first_seed + t))
         truth = np.asarray(trial["location"], np.int64)
-        _, predicted = R.predict(res, R.Hyperparameters(), np.asarray(trial["inputs"], np.float32), readouts, task)
+        outputs, predicted = R.predict(res, R.Hyperparameters(), np.asarray(trial["inputs"], np.float32),
+                                       readouts, task)
         for step, location in k.kidnaps():
             i = step // factor
             nxt = [s for s, _ in k.kidnaps() if s > step]
@@ -212,15 +216,49 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
                     never += 1
         if t == 0:
             example = {"pose": np.asarray(trial["pose"]), "truth": truth, "predicted": predicted[0],
-                       "kidnaps": [(s // factor, loc) for s, loc in k.kidnaps()]}
+                       "outputs": outputs[0], "kidnaps": [(s // factor, loc) for s, loc in k.kidnaps()]}
     recovery = np.array(recovery)
     return {"recovery": recovery, "never": never, "median": float(np.median(recovery)) if len(recovery) else None,
             "kidnaps": len(k.kidnaps()) * k.trajectories, "seeds": seeds, "example": example,
             "locations": k.locations}
 
 
+def write_videos(out: Path, scale: Scale, results: list[ExperimentResult], kidnap: dict,
+                 progress: bool = True) -> dict[str, Path]:
+    """A short top-view video per experiment and one around the first kidnapping, with the
+    predictions of reservoir seed 0 (``videos/<name>_predictions.npz`` beside each video)."""
+    from sim.dataset import open_dataset
+
+    from .render import RenderConfig, render_jobs
+
+    folder = out / "videos"
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def job(name: str, store: Path, task: str, classes, predicted, outputs, first_sample: int = 0):
+        predictions = folder / f"{name}_predictions.npz"
+        np.savez_compressed(predictions, classes=classes, predicted=predicted, outputs=outputs, task=np.array(task))
+        factor = int(open_dataset(store).attrs["resample_factor"])
+        config = RenderConfig(view="top", start=first_sample * factor,
+                              stop=(first_sample + VIDEO_FRAMES) * factor)
+        return store, folder / f"{name}.mp4", config, predictions
+
+    jobs = {}
+    for r in results:
+        e, d = r.experiment, r.figure_data
+        jobs[f"exp{e.id}"] = job(f"exp{e.id}", dataset_path(out, e.world, scale.steps(e), 0), e.task,
+                                 d["classes"], d["predicted"], d["outputs"])
+    example = kidnap["example"]
+    if example is not None:
+        first = example["kidnaps"][0][0] if example["kidnaps"] else 0
+        jobs["kidnap"] = job("kidnap", kidnap_path(out, scale, scale.kidnap.first_seed), "location",
+                             example["truth"], example["predicted"], example["outputs"],
+                             max(0, first - VIDEO_FRAMES // 4))
+    done = render_jobs(list(jobs.values()), progress)
+    return {name: path for name, (path, _, _) in zip(jobs, done)}
+
+
 def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1, seeds: int | None = None,
-              progress: bool = True, key: int = 0) -> dict:
+              progress: bool = True, key: int = 0, videos: bool = False) -> dict:
     """Runs everything and writes tables, figures and the report into ``out``."""
     import reservoir as R
 
@@ -237,6 +275,7 @@ def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1
     ablation = run_ablation(out, scale, seeds, arch, {r.experiment.id: r.test[0] for r in results}, key)
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
     paths = figures.write_all(out, results, kidnap)
-    tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths)
+    clips = write_videos(out, scale, results, kidnap, progress) if videos else {}
+    tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths, clips)
     (out / "results.json").write_text(json.dumps(tables, indent=1))
     return tables

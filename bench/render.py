@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from analysis.render import select_gl
+from analysis.offscreen import select_gl
 
 select_gl()     # before MuJoCo is imported
 

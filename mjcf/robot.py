@@ -45,15 +45,15 @@ def make_robot(radius: float = 0.1, servo_gain: float = 50.0, rangefinders: bool
     chassis.add("geom", name="nose", type="box", size=(radius * 0.3, radius * 0.15, radius * 0.05),
                 pos=(radius * 0.75, 0, radius * 0.95), rgba=(0.9, 0.9, 0.9, 1),
                 group=C.GROUP_ROBOT, contype=0, conaffinity=0, mass=0.0)
-    chassis.add("site", name=C.CENTRE_SITE, pos=(0, 0, 0), size=(radius * 0.05,), group=C.GROUP_MARKER)
+    chassis.add("site", name=C.CENTRE_SITE, pos=(0, 0, 0), size=(radius * 0.05,), group=C.GROUP_ROBOT)
     touch_radius = 0.6 * radius * 2 * math.sin(math.radians(90.0 / (C.N_RAYS - 1)))
     for i, angle in enumerate(C.RAY_ANGLES_DEG):
         a = math.radians(angle)
         rim = (radius * math.cos(a), radius * math.sin(a), 0.0)
         chassis.add("site", name=C.ray_site(i), pos=rim, size=(radius * 0.03,),
-                    zaxis=(math.cos(a), math.sin(a), 0.0), group=C.GROUP_MARKER, rgba=(1, 0, 0, 1))
+                    zaxis=(math.cos(a), math.sin(a), 0.0), group=C.GROUP_ROBOT, rgba=(1, 0, 0, 1))
         chassis.add("site", name=C.touch_site(i), type="sphere", pos=rim, size=(touch_radius,),
-                    group=C.GROUP_MARKER, rgba=(0, 1, 0, 0.3))
+                    group=C.GROUP_ROBOT, rgba=(0, 1, 0, 0.3))
         if rangefinders:
             robot.sensor.add("rangefinder", name=C.range_sensor(i), site=C.ray_site(i))
     for i in range(C.N_RAYS):

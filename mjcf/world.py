@@ -72,8 +72,8 @@ def build_mjcf(spec: WorldSpec, rangefinders: bool = True) -> mjcf.RootElement:
         body.add("geom", type="box", size=(*o.half_size, z), rgba=C.RGBA[C.CLASS_OBSTACLE],
                  group=C.GROUP_OBSTACLE, contype=C.WORLD_CONTYPE, conaffinity=C.WORLD_CONAFFINITY)
     for i, (x, y) in enumerate(spec.location_points):
-        root.worldbody.add("site", name=f"location_{i:02d}", type="cylinder", pos=(x, y, 0.001),
-                           size=(0.03, 0.001), rgba=(0.1, 0.6, 0.1, 0.8), group=C.GROUP_MARKER)
+        root.worldbody.add("site", name=f"location_{i:02d}", type="box", pos=(x, y, 0.001),
+                           size=(0.03, 0.03, 0.001), rgba=(0.1, 0.6, 0.1, 1), group=C.GROUP_MARKER)
     for e in spec.events:
         root.worldbody.add("site", name=f"event_{e.id}", type="capsule",
                            fromto=(*e.p0, 0.002, *e.p1, 0.002), size=(0.01,),

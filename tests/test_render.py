@@ -89,3 +89,30 @@ def test_bad_input(stores, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     with pytest.raises(RenderError, match="libosmesa6"):
         select_gl()
+
+
+def test_top_view_composite_equals_a_full_render(stores):
+    """The top view draws its moving layer over a background rendered once, by depth: the
+    pixels must be those of rendering the whole scene each frame."""
+    from analysis.render import RenderConfig, Replay
+
+    replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="top", rays=False))
+    try:
+        for k in (0, 200, 399):
+            fast = replay.frame(k)
+            row, step, sample = replay.frames[k]
+            pose = replay._set_state(row)
+            replay.view.update_scene(replay.mj, replay._camera("top", pose), replay.option)
+            full = replay.view.render().astype(int)
+            differs = np.abs(fast.astype(int) - full).max(axis=-1) > 40
+            # the caption and the location numbers are OpenCV overlays of the video frame only
+            differs[:40] = False
+            pix = replay.project(np.c_[replay.points, np.full(len(replay.points), 0.002)]).astype(int)
+            for x, y in pix:
+                differs[y - 14:y, x:x + 22] = False
+            assert differs.mean() < 1e-4, (k, differs.mean(), np.argwhere(differs)[:10])
+            x, y, _ = replay.data["pose"][row]
+            px, py = replay.project(np.array([[x, y, replay.spec.robot.radius]]))[0].round().astype(int)
+            assert not differs[py - 8:py + 9, px - 8:px + 9].any()        # the robot itself
+    finally:
+        replay.close()

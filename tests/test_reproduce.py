@@ -69,11 +69,28 @@ def test_table_numbers_are_the_trainings(run):
         assert int(rows[e.id]["samples"]) == len(classes)
 
 
-def test_rerun_reuses_the_datasets(run, tmp_path):
+def test_rerun_reuses_the_datasets_and_adds_videos(run, tmp_path):
+    import imageio_ffmpeg
+
+    from analysis.reproduce import VIDEO_FRAMES
+    from sim.dataset import open_dataset
+
     out, tables = run
     before = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*/*.zarr/rcnav_commit.json")}
-    again = reproduce(out, TINY, progress=False)
+    again = reproduce(out, TINY, progress=False, videos=True)
     after = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*/*.zarr/rcnav_commit.json")}
     assert len(before) == 5 + 1
     assert before == after                            # nothing regenerated
     assert again["table1"] == tables["table1"]        # same command, same numbers
+    report = (out / "report.md").read_text()
+    assert "## Videos" in report
+    for e in EXPERIMENTS:
+        video = out / "videos" / f"exp{e.id}.mp4"
+        assert f"({video.relative_to(out)})" in report
+        reader = imageio_ffmpeg.read_frames(str(video))
+        assert tuple(next(reader)["size"]) == (640, 480)
+        samples = len(open_dataset(dataset_path(out, e.world, TINY.steps(e), 0)))
+        assert sum(1 for _ in reader) == min(samples, VIDEO_FRAMES), e.id
+        with np.load(out / "videos" / f"exp{e.id}_predictions.npz") as f:
+            assert str(f["task"]) == e.task and len(f["predicted"]) == samples
+    assert (out / "videos" / "kidnap.mp4").stat().st_size > 0
