@@ -206,6 +206,22 @@ def cmd_render(args) -> int:
     return 0
 
 
+def cmd_check(args) -> int:
+    from sim.check import check_store
+
+    bad = 0
+    for store in args.stores:
+        report = check_store(store)
+        if report.ok:
+            print(f"{store}: ok ({report.summary})")
+        else:
+            bad += 1
+            print(f"{store}: {len(report.problems)} problem(s)")
+            for problem in report.problems:
+                print(f"  - {problem}")
+    return 1 if bad else 0
+
+
 def cmd_import(args) -> int:
     from analysis.import_data import import_arrays
 
@@ -221,9 +237,16 @@ def _check_new(path: str, overwrite: bool) -> None:
         raise UserError(f"--out {path!r}: exists; pass --overwrite to replace it")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line (``rcnav: error: ...``), exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"rcnav: error: {message} (see: {self.prog} --help)\n")
+
+
 def parser() -> argparse.ArgumentParser:
-    top = argparse.ArgumentParser(prog="rcnav", description=__doc__.splitlines()[0])
-    sub = top.add_subparsers(dest="command", required=True)
+    top = _Parser(prog="rcnav", description=__doc__.splitlines()[0])
+    sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     g = sub.add_parser("generate", help="run one rollout and write its labelled dataset (Zarr)")
     g.add_argument("--world", help="world name (see `rcnav worlds`) or path to a world .toml")
@@ -290,6 +313,11 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--quiet", action="store_true")
     v.set_defaults(run=cmd_render)
 
+    c = sub.add_parser("check", help="verify stores: schema, shapes, dtypes, ranges, NaN, checksums, "
+                                     "completeness (exit 1 if any is unsound)")
+    c.add_argument("stores", nargs="+")
+    c.set_defaults(run=cmd_check)
+
     i = sub.add_parser("import", help="NumPy .npz or MATLAB .mat arrays -> a store rcnav train reads")
     i.add_argument("source")
     i.add_argument("--out", required=True, help="output store (NAME.zarr)")
@@ -339,6 +367,10 @@ def main(argv: list[str] | None = None) -> int:
     except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_,
             RenderError) as exc:
         print(f"rcnav: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:       # the system refused something (a full disk, a permission)
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"rcnav: error:{where} {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rcnav: interrupted", file=sys.stderr)

@@ -47,7 +47,8 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
         (otherwise an incomplete store is an error).
 
     Raises:
-      StoreError: missing, not an rcnav store, incomplete, or a chunk fails its checksum.
+      StoreError: missing, not an rcnav store, incomplete, a chunk file missing, or a chunk
+        that fails its checksum.
     """
     path = Path(path)
     if not path.exists():
@@ -72,6 +73,11 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
         key = f"{group}/{name}"
         if key not in root:
             continue
+        from .check import missing_chunks
+        missing = missing_chunks(root[key], n) if attrs.get("schema_version", 1) >= 2 else []
+        if missing:
+            raise StoreError(f"store {str(path)!r}: array {key} has no file for chunk {missing[0]} of its "
+                             "committed rows; the store is corrupt (rcnav check lists every fault)")
         try:
             arrays[name] = root[key][:n]
         except Exception as exc:

@@ -9,7 +9,8 @@ Layout of a store ``NAME.zarr``::
     rcnav_carry_<chunk>.npz   the rollout's carry after a committed chunk (while writing only)
     rcnav.lock                advisory lock held by the writer (fcntl.flock; empty)
 
-Every chunk is checksummed (zarr's crc32c codec, verified on read). The writer
+Every chunk is checksummed (zarr's crc32c codec, verified on read) and has a file,
+even one of fill values only, so a missing chunk file is detected, not read as zeros. The writer
 writes chunk k of every array, then rewrites the commit marker through a temporary
 file and ``os.replace``: a chunk counts only once the marker names it, so a write
 killed half way leaves a store whose committed part is intact. A second writer
@@ -39,7 +40,10 @@ from zarr.codecs import Crc32cCodec, ZstdCodec
 MARKER = "rcnav_commit.json"
 CARRY = "rcnav_carry_{:06d}.npz"
 LOCK = "rcnav.lock"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2         # 2: every chunk has a file, even one of fill values only
+# Zarr skips writing a chunk that holds only the fill value and reads a missing chunk as
+# fill values; writing every chunk makes a missing chunk file detectable as corruption.
+ARRAY_CONFIG = {"write_empty_chunks": True}
 
 # name: (dtype at full rate, dtype resampled, dimension names after "time")
 ARRAYS: dict[str, tuple[str, str, tuple[str, ...]]] = {
@@ -67,6 +71,17 @@ class StoreExistsError(StoreError):
 
 class StoreLockedError(StoreError):
     pass
+
+
+class StoreWriteError(StoreError):
+    """The operating system refused a write (disk full, quota, I/O error)."""
+
+
+def _write_error(path: Path, what: str, exc: OSError, committed: int | None) -> StoreWriteError:
+    reason = "disk full" if exc.errno == errno.ENOSPC else (exc.strerror or type(exc).__name__)
+    kept = ("" if committed is None else
+            f"; its {committed} committed steps are kept: free space and run the same command to resume")
+    return StoreWriteError(f"store {str(path)!r}: cannot write {what} ({reason}){kept}")
 
 
 def _write_json_atomic(path: Path, data: dict) -> None:
@@ -134,6 +149,14 @@ class StoreWriter:
             shutil.rmtree(self.path)
         self.path.mkdir()
         self._lock()
+        try:
+            self._create(meta, steps, chunk_steps, factor, dims, full_rate)
+        except OSError as exc:       # a store that never committed anything: nothing to keep
+            self._unlock()
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise _write_error(self.path, "its metadata", exc, None) from None
+
+    def _create(self, meta, steps, chunk_steps, factor, dims, full_rate) -> None:
         root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="a", zarr_format=3)
         root.attrs["rcnav"] = meta
         self.arrays: dict[tuple[str, str], zarr.Array] = {}
@@ -150,7 +173,7 @@ class StoreWriter:
                 self.arrays[group_name, name] = group.create_array(
                     name, shape=shape, chunks=(chunk,) + shape[1:], dtype=dtype,
                     fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
-                    dimension_names=("time",) + extra)
+                    dimension_names=("time",) + extra, config=ARRAY_CONFIG)
         self.committed = 0
         _write_json_atomic(self.path / MARKER, self._marker(False))
 
@@ -181,8 +204,8 @@ class StoreWriter:
                         self.carry = {k: f[k] for k in f.files}
                 except (TypeError, OSError, ValueError) as exc:
                     raise refuse(f"its carry file {name!r} cannot be read ({exc})") from None
-            self.arrays = {(g, n): root[f"{g}/{n}"] for g in ("resampled", "full") if g in root
-                           for n in ARRAYS if f"{g}/{n}" in root}
+            self.arrays = {(g, n): root[f"{g}/{n}"].with_config(ARRAY_CONFIG) for g in ("resampled", "full")
+                           if g in root for n in ARRAYS if f"{g}/{n}" in root}
         except BaseException:
             self._unlock()
             raise
@@ -216,7 +239,18 @@ class StoreWriter:
                     carry: dict[str, np.ndarray] | None = None, resets: list[int] = ()):
         """Writes chunk ``index`` of every array, saves the carry after it, then commits both.
 
-        ``resets``: steps of this chunk at which the physics guard reset the rollout."""
+        ``resets``: steps of this chunk at which the physics guard reset the rollout.
+
+        Raises:
+          StoreWriteError: the system refused a write (disk full, ...); the store keeps its
+            earlier commits and resumes from them.
+        """
+        try:
+            self._write_chunk(index, resampled, full, carry, resets)
+        except OSError as exc:
+            raise _write_error(self.path, f"chunk {index}", exc, self.committed) from None
+
+    def _write_chunk(self, index, resampled, full, carry, resets) -> None:
         start = index * self.chunk_steps
         if start != self.committed:
             raise StoreError(f"store {str(self.path)!r}: chunk {index} out of order "
@@ -261,9 +295,12 @@ class StoreWriter:
     def finish(self) -> None:
         if self.committed != self.steps:
             raise StoreError(f"store {str(self.path)!r}: finished after {self.committed} of {self.steps} steps")
-        root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
-        root.attrs["rcnav"] = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
-        _write_json_atomic(self.path / MARKER, self._marker(True))
+        try:
+            root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
+            root.attrs["rcnav"] = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
+            _write_json_atomic(self.path / MARKER, self._marker(True))
+        except OSError as exc:
+            raise _write_error(self.path, "its completion", exc, self.committed) from None
         for old in self._carry_files():
             old.unlink()
         self._unlock()
@@ -304,7 +341,7 @@ def write_label_store(path: str | Path, inputs: np.ndarray, labels: dict[str, np
         dtype = ARRAYS[name][1]
         group.create_array(name, shape=data.shape, chunks=(chunk,) + data.shape[1:], dtype=dtype,
                            fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
-                           dimension_names=("time",) + ARRAYS[name][2])[:] = data.astype(dtype)
+                           dimension_names=("time",) + ARRAYS[name][2], config=ARRAY_CONFIG)[:] = data.astype(dtype)
     _write_json_atomic(tmp / MARKER, {"committed_steps": n, "steps": n, "chunk_steps": n, "complete": True,
                                       "schema_version": SCHEMA_VERSION, "physics_resets": []})
     if path.exists():
