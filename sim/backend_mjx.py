@@ -69,10 +69,13 @@ class MjxRollout:
     def _start_state(self):
         """(data, agent state) of one robot at the keyframe ``start``."""
         mjx, ids = self.mjx, self.world.ids
-        data = mjx.make_data(self.model)
         qpos = jnp.asarray(self.world.model.key_qpos[0], jnp.float32)
-        data = mjx.forward(self.model, data.replace(qpos=qpos))
-        return data, A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
+
+        @jax.jit           # eager, mjx.forward would dispatch (and compile) op by op: tens of seconds
+        def start(m, qpos):
+            return mjx.forward(m, mjx.make_data(m).replace(qpos=qpos))
+
+        return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
 
     def initial_carry(self):
         return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start)

@@ -101,13 +101,18 @@ def check_store(path: str | Path) -> CheckReport:
                 problems.append(f"{group}: has neither 'event' nor 'location' labels")
         for name in ARRAYS:
             key = f"{group}/{name}"
-            if key not in root:
+            try:
+                array = root[key] if key in root else None
+            except Exception as exc:       # its zarr.json is damaged
+                problems.append(f"{key}: metadata cannot be read ({type(exc).__name__}: {exc})")
+                continue
+            if array is None:
                 if name in wanted:
                     problems.append(f"{key} is missing")
                 continue
-            problems += _check_array(root[key], key, name, group, rows, attrs, rollout,
+            problems += _check_array(array, key, name, group, rows, attrs, rollout,
                                      chunk_files=attrs["schema_version"] >= 2)
-            chunks_read += 0 if 0 in root[key].shape else -(-rows // root[key].chunks[0])
+            chunks_read += 0 if 0 in array.shape else -(-rows // array.chunks[0])
     summary = (f"{committed} steps, {', '.join(f'{g} {n} rows' for g, n in groups.items())}; "
                f"{chunks_read} chunks decoded and checksummed")
     return CheckReport(path, problems, summary)

@@ -69,17 +69,23 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
     factor = int(attrs.get("resample_factor", 1)) if group == "resampled" else 1
     n = int(marker["committed_steps"]) // factor
     arrays = {}
+    from .check import missing_chunks
+
     for name in ARRAYS:
         key = f"{group}/{name}"
-        if key not in root:
+        try:
+            array = root[key] if key in root else None
+        except Exception as exc:
+            raise StoreError(f"store {str(path)!r}: array {key} has unreadable metadata ({type(exc).__name__}: "
+                             f"{exc}); the store is corrupt") from None
+        if array is None:
             continue
-        from .check import missing_chunks
-        missing = missing_chunks(root[key], n) if attrs.get("schema_version", 1) >= 2 else []
+        missing = missing_chunks(array, n) if attrs.get("schema_version", 1) >= 2 else []
         if missing:
             raise StoreError(f"store {str(path)!r}: array {key} has no file for chunk {missing[0]} of its "
                              "committed rows; the store is corrupt (rcnav check lists every fault)")
         try:
-            arrays[name] = root[key][:n]
+            arrays[name] = array[:n]
         except Exception as exc:
             raise StoreError(f"store {str(path)!r}: array {key} cannot be read ({type(exc).__name__}: "
                              f"{exc}); the store is corrupt") from None

@@ -104,7 +104,8 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     Args:
       backend: ``c`` (one process per core), ``mjx`` (one vmapped batch), or ``auto``.
       writers: with ``mjx``, processes writing the stores (0: this process); by default none
-        below a batch of 64, else one per core but one.
+        below a batch of 64, else one per core but one. They are spawned: a script calling
+        this needs the ``if __name__ == "__main__":`` guard, as for any multiprocessing.
       on_chunk: called with the chunk index once a chunk is handed to the writers (mjx).
     """
     import os
