@@ -48,7 +48,10 @@ def _load_config_file(path: str | None) -> dict:
         raise UserError(f"--config {path!r}: not found") from None
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UserError(f"--config {path!r}: not valid TOML ({exc})") from None
-    return data.get("rollout", data)
+    table = data.get("rollout", data)
+    if not isinstance(table, dict):
+        raise UserError(f"--config {path!r}: 'rollout' = {table!r}: must be a table ([rollout])")
+    return table
 
 
 def _kidnap(text: str) -> tuple[int, int]:

@@ -7,6 +7,7 @@ vectors are accepted; ``label_base=1`` shifts 1-based labels (MATLAB's habit) to
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +29,7 @@ def read_arrays(source: str | Path) -> dict[str, np.ndarray]:
         if suffix == ".mat":
             from scipy.io import loadmat
             return {k: v for k, v in loadmat(source).items() if not k.startswith("__")}
-    except (OSError, ValueError, NotImplementedError) as exc:
+    except (OSError, ValueError, NotImplementedError, zipfile.BadZipFile, EOFError) as exc:
         raise ImportError_(f"source {str(source)!r}: cannot be read ({exc})") from None
     raise ImportError_(f"source {str(source)!r}: must be a .npz (NumPy) or .mat (MATLAB) file")
 

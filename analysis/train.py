@@ -35,6 +35,9 @@ class TrainError(ValueError):
     """Bad input to training; the message names the option or store and the value."""
 
 
+MAX_SEEDS = 10_000       # reservoirs trained at once (each holds its own weights and Gram matrix)
+
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     task: str = "events"
@@ -53,8 +56,8 @@ class TrainConfig:
     def validate(self) -> "TrainConfig":
         if self.task not in TASKS:
             raise TrainError(f"task = {self.task!r}: must be one of {', '.join(TASKS)}")
-        if self.seeds < 1:
-            raise TrainError(f"seeds = {self.seeds}: must be >= 1")
+        if not 1 <= self.seeds <= MAX_SEEDS:
+            raise TrainError(f"seeds = {self.seeds}: must be in [1, {MAX_SEEDS}]")
         if self.folds < 2:
             raise TrainError(f"folds = {self.folds}: must be >= 2")
         if self.chunk < 1:

@@ -18,7 +18,7 @@ from dm_control.locomotion.arenas import covering
 
 from . import constants as C
 from .robot import make_robot
-from .spec import WALL, WorldSpec
+from .spec import WALL, SpecError, WorldSpec
 
 
 # MJX's broad-phase cull (custom numerics; C MuJoCo ignores them): each collision function
@@ -105,7 +105,11 @@ def compile_model(spec: WorldSpec, rangefinders: bool = True) -> mujoco.MjModel:
     sensors would cast every ray a second time (in MJX that was 20 % of a step).
     """
     root = build_mjcf(spec, rangefinders)
-    return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    try:
+        return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    except ValueError as exc:      # MuJoCo's compiler: the first line names the element
+        first = "; ".join(str(exc).strip().splitlines()[:2]) or type(exc).__name__
+        raise SpecError(f"world {spec.name!r}: its MJCF does not compile ({first})") from None
 
 
 def to_xml(spec: WorldSpec) -> str:

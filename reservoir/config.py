@@ -32,9 +32,12 @@ class Hyperparameters(NamedTuple):
     ridge: float = 0.0             # Tikhonov term on the readout (0 = plain least squares)
 
 
+MAX_NEURONS = 16_384     # a dense reservoir of this size is 1 GiB of float32 weights per seed
+
+
 def validate_architecture(a: Architecture) -> Architecture:
-    if not (isinstance(a.n_neurons, (int, np.integer)) and a.n_neurons >= 1):
-        raise ReservoirConfigError(f"n_neurons = {a.n_neurons!r}: must be an integer >= 1")
+    if not (isinstance(a.n_neurons, (int, np.integer)) and 1 <= a.n_neurons <= MAX_NEURONS):
+        raise ReservoirConfigError(f"n_neurons = {a.n_neurons!r}: must be an integer in [1, {MAX_NEURONS}]")
     if not 0.0 < a.input_fraction <= 1.0:
         raise ReservoirConfigError(f"input_fraction = {a.input_fraction!r}: must lie in (0, 1]")
     if not (math.isfinite(a.input_weight) and a.input_weight > 0):

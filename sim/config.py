@@ -45,6 +45,11 @@ class RolloutConfig:
         if self.chunk_steps <= 0 or self.chunk_steps % self.resample_factor:
             raise bad("chunk_steps", self.chunk_steps,
                       f"must be a positive multiple of resample_factor = {self.resample_factor}")
+        for name in ("full_rate", "noise"):
+            if not isinstance(getattr(self, name), bool):
+                raise bad(name, getattr(self, name), "must be true or false")
+        if not isinstance(self.kidnap, (tuple, list)):
+            raise bad("kidnap", self.kidnap, "must be a list of (step, location id) pairs")
         previous = -1
         for i, item in enumerate(self.kidnap):
             if (not isinstance(item, (tuple, list)) or len(item) != 2
@@ -88,6 +93,6 @@ class RolloutConfig:
                 raise ConfigError(f"config field 'controller.{unknown[0]}': unknown "
                                   f"(known: {', '.join(ControllerParams._fields)})")
             data["controller"] = ControllerParams(**ctrl)
-        if "kidnap" in data:
+        if isinstance(data.get("kidnap"), list):
             data["kidnap"] = tuple(tuple(k) if isinstance(k, list) else k for k in data["kidnap"])
         return cls(**data)

@@ -14,11 +14,12 @@ from tqdm import tqdm
 
 from .backend_c import rollout_c
 from .batch_store import BatchStoreWriter
-from .config import RolloutConfig
+from .config import ConfigError, RolloutConfig
 from .processes import cpu_process_pool
 from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
+MAX_BATCH = 1_000_000      # stores of one batch (one folder)
 VERSIONED = ("rcnav", "mujoco", "mujoco-mjx", "jax", "numpy", "zarr", "dm-control")
 
 
@@ -110,6 +111,10 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     """
     import os
 
+    if isinstance(batch, bool) or not isinstance(batch, int) or not 1 <= batch <= MAX_BATCH:
+        raise ConfigError(f"batch = {batch!r}: must be an integer in [1, {MAX_BATCH}]")
+    if config.seed + batch > 2**32:
+        raise ConfigError(f"batch = {batch}: seeds {config.seed}..{config.seed + batch - 1} pass 2**32 - 1")
     if backend == "auto":
         backend = default_backend(batch)
     if backend not in ("c", "mjx"):

@@ -100,6 +100,8 @@ def read_marker(path: str | Path) -> dict:
     except FileNotFoundError:
         raise StoreError(f"store {str(path)!r}: no commit marker {MARKER} (not an rcnav store, "
                          "or its writer died before the first chunk)") from None
+    except NotADirectoryError:
+        raise StoreError(f"store {str(path)!r}: not a store folder (a store is a NAME.zarr folder)") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise StoreError(f"store {str(path)!r}: corrupt commit marker ({exc})") from None
 

@@ -1,0 +1,74 @@
+"""Determinism audit: the same command twice gives byte-identical stores (C backend and MJX
+batch) and identical error tables; training split over several JAX devices (its own
+subprocess) gives the error table of one device. Across backends the agreement within
+the stated tolerance is tests/test_mjx_equals_c.py's."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def digest(path: Path) -> dict:
+    return {str(f.relative_to(path)): hashlib.sha256(f.read_bytes()).hexdigest()
+            for f in sorted(path.rglob("*")) if f.is_file()}
+
+
+def rcnav(*args, env=None):
+    run = subprocess.run([sys.executable, "-m", "analysis.cli", *args], capture_output=True, text=True,
+                         env={**os.environ, **(env or {})})
+    assert run.returncode == 0, run.stderr
+    return run
+
+
+@pytest.mark.parametrize("backend", ["c", "mjx"])
+def test_same_command_same_bytes(tmp_path, backend):
+    args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
+            "--batch", "2", "--backend", backend, "--quiet"]
+    rcnav(*args, "--out", str(tmp_path / "a"))
+    rcnav(*args, "--out", str(tmp_path / "b"))
+    a, b = digest(tmp_path / "a"), digest(tmp_path / "b")
+    assert len(a) > 20 and a == b
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    out = tmp_path_factory.mktemp("det") / "s.zarr"
+    rcnav("generate", "--world", "corridor_blink", "--steps", "20000", "--out", str(out), "--quiet")
+    return out
+
+
+TRAIN = ["train", "--task", "events", "--seeds", "4", "--neurons", "30", "--folds", "3", "--quiet"]
+
+
+def test_same_training_same_tables(store, tmp_path):
+    for name in ("a", "b"):
+        rcnav(*TRAIN, "--data", str(store), "--out", str(tmp_path / name),
+              env={"XLA_FLAGS": "--xla_force_host_platform_device_count=1"})
+    for table in ("errors.csv", "summary.csv", "confusion.npz", "predictions.npz"):
+        assert (tmp_path / "a" / table).read_bytes() == (tmp_path / "b" / table).read_bytes(), table
+
+
+def test_seeds_split_over_devices_give_the_same_table(store, tmp_path):
+    """4 reservoirs on 1, 2 and 4 XLA CPU devices: the same errors per seed."""
+    import csv
+
+    tables = {}
+    for devices in (1, 2, 4):
+        out = tmp_path / f"d{devices}"
+        rcnav(*TRAIN, "--data", str(store), "--out", str(out),
+              env={"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"})
+        tables[devices] = list(csv.DictReader(open(out / "errors.csv")))
+    for devices in (2, 4):
+        assert len(tables[devices]) == len(tables[1])
+        for one, many in zip(tables[1], tables[devices]):
+            for key, value in one.items():
+                try:
+                    assert float(many[key]) == pytest.approx(float(value), abs=1e-6), (devices, key)
+                except ValueError:
+                    assert many[key] == value
