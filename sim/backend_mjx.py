@@ -38,6 +38,16 @@ MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
 CARRY_FIELDS = ("qpos", "qvel", "act", "mocap_pos", "mocap_quat", "qacc_warmstart", "sensordata", "time")
 
 
+def batch_sharding(batch: int):
+    """A sharding of a leading batch axis over all devices, or None (one device, or a batch
+    the devices do not divide)."""
+    devices = jax.devices()
+    if len(devices) < 2 or batch % len(devices):
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
 class BatchChunk(NamedTuple):
     index: int
     full: dict | None     # (B, T, ...) host arrays, when full-rate data is kept
@@ -58,13 +68,20 @@ class MjxRollout:
         self.params = jax.tree.map(jnp.asarray, p)
         self.model = mjx.put_model(world.model)
         self.n_obstacles = p.obstacle_p0.shape[0]
-        self.keys = jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32))
+        # the batch axis is split over every visible device (when it divides evenly): the
+        # elements never interact, so XLA partitions the vmapped chunk without communication
+        self.sharding = batch_sharding(batch)
+        self.keys = self._spread(jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32)))
         self.points = jnp.asarray(np.array(world.spec.location_points, np.float32).reshape(-1, 2))
         # model and params are arguments, not constants baked into the program: compiling is
         # faster and one compiled program serves every seed and config of a world and shape
         self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"))
 
         self.start = self._start_state()
+        if self.sharding is not None:      # the model, params and start state on every device
+            everywhere = jax.sharding.NamedSharding(self.sharding.mesh, jax.sharding.PartitionSpec())
+            self.model, self.params, self.start = jax.device_put((self.model, self.params, self.start),
+                                                                 everywhere)
 
     def _start_state(self):
         """(data, agent state) of one robot at the keyframe ``start``."""
@@ -77,8 +94,11 @@ class MjxRollout:
 
         return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
 
+    def _spread(self, tree):
+        return tree if self.sharding is None else jax.device_put(tree, self.sharding)
+
     def initial_carry(self):
-        return jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start)
+        return self._spread(jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start))
 
     def carry_to_host(self, carry) -> list[dict]:
         """The carry of every element as named host arrays."""
@@ -95,7 +115,7 @@ class MjxRollout:
         data = data0.replace(**{k: stacked(f"data_{k}").astype(getattr(data0, k).dtype) for k in CARRY_FIELDS})
         state = A.AgentState(**{k: stacked(f"agent_{k}").astype(getattr(state0, k).dtype)
                                 for k in A.AgentState._fields})
-        return data, state
+        return self._spread((data, state))
 
     def _step(self, m, p, start, carry, inputs):
         mjx, ids = self.mjx, self.world.ids

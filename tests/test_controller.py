@@ -35,7 +35,10 @@ def test_other_worlds_no_escape(worlds, name):
     w = worlds(name)
     full = run(w, steps=10000, seed=2)
     assert on_floor(w.spec, full["pose"])
-    assert (full["contact"].max(axis=1) > 0).mean() < 0.05
+    # touching a wall (the ray at the touching rim position sees a wall) is rare; moving
+    # obstacles (mocap: infinite mass) bump into the robot whatever it does and are not counted
+    wall = np.round(full["colour"] * 3).astype(int) == 1
+    assert ((full["contact"] > 0) & wall).any(axis=1).mean() < 0.05
 
 
 def test_corridor_events_and_targets(worlds):

@@ -72,3 +72,23 @@ def test_seeds_split_over_devices_give_the_same_table(store, tmp_path):
                     assert float(many[key]) == pytest.approx(float(value), abs=1e-6), (devices, key)
                 except ValueError:
                     assert many[key] == value
+
+
+def test_mjx_batch_split_over_devices_agrees_with_one_device(tmp_path):
+    """The batch axis sharded over 2 XLA CPU devices (own subprocesses): every store within
+    float32 rounding of the one-device run (not bitwise: the per-device batch differs)."""
+    import numpy as np
+
+    from sim.dataset import open_dataset
+
+    args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
+            "--batch", "2", "--backend", "mjx", "--full-rate", "--quiet"]
+    for devices in (1, 2):
+        rcnav(*args, "--out", str(tmp_path / f"d{devices}"),
+              env={"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"})
+    for seed in (11, 12):
+        for group in ("resampled", "full"):
+            one = open_dataset(tmp_path / "d1" / f"corridor_blink_seed{seed}.zarr", group)
+            two = open_dataset(tmp_path / "d2" / f"corridor_blink_seed{seed}.zarr", group)
+            for name, value in one.arrays.items():
+                assert np.allclose(two[name], value, atol=1e-5), (seed, group, name)
