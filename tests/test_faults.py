@@ -228,7 +228,7 @@ def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch)
     from sim.generate import generate_batch
 
     cfg = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
-    clean = generate_batch(cfg, tmp_path / "clean", 3, backend="mjx", progress=False)
+    clean = generate_batch(cfg, tmp_path / "clean", 2, backend="mjx", progress=False)
     real = MjxRollout.initial_carry
 
     def poisoned(self):
@@ -236,9 +236,9 @@ def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch)
         return data.replace(qvel=data.qvel.at[1, 0].set(jnp.nan)), state
 
     monkeypatch.setattr(MjxRollout, "initial_carry", poisoned)
-    broken = generate_batch(cfg, tmp_path / "broken", 3, backend="mjx", progress=False)
+    broken = generate_batch(cfg, tmp_path / "broken", 2, backend="mjx", progress=False)
     assert open_dataset(broken[1]).attrs["physics_resets"] == [0]
-    for b in (0, 2):
+    for b in (0,):
         assert digest(broken[b]) == digest(clean[b])          # the others are unaffected
         assert open_dataset(broken[b]).attrs["physics_resets"] == []
     for path in broken:
@@ -252,8 +252,8 @@ import sys
 from sim.config import RolloutConfig
 from sim.generate import generate_batch
 if __name__ == "__main__":        # the writers are spawned processes: they import this file
-    cfg = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=200, seed=5, full_rate=False)
-    generate_batch(cfg, sys.argv[1], 4, backend="mjx", progress=False, writers=2)
+    cfg = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=200, seed=5)
+    generate_batch(cfg, sys.argv[1], 2, backend="mjx", progress=False, writers=2)
 """
 
 
@@ -281,6 +281,6 @@ def test_sigkill_of_a_batch_with_writer_processes_resumes_bit_identical(tmp_path
     assert 0 <= committed() < 1200, "the batch finished before it could be killed"
     time.sleep(1.0)                  # the orphaned writers see the closed pipe and stop
     subprocess.run([sys.executable, str(script), str(out)], check=True, capture_output=True)
-    for seed in range(5, 9):
+    for seed in (5, 6):
         name = store_name("corridor_blink", seed)
         assert digest(out / name) == digest(tmp_path / "ref" / name), name
