@@ -17,6 +17,7 @@ from pathlib import Path
 
 from sim.config import RolloutConfig
 from sim.generate import generate
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 EXPERIMENTS = {   # paper Table 1: world, time steps before resampling
     "exp1": ("corridor", 120_000),
@@ -49,10 +50,7 @@ def main() -> None:
              "| experiment | world | steps | seconds | steps/s | store MiB |",
              "|---|---|---:|---:|---:|---:|"]
     lines += [f"| {n} | {w} | {s:,} | {t:.1f} | {r:,.0f} | {m:.1f} |" for n, w, s, t, r, m in rows]
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
 def tree_rss_mb(root: int) -> float:
@@ -133,10 +134,7 @@ def main() -> None:
               f"{peak(compiling, 3)} / {peak(first, 3)} / {peak(second, 3)} |",
               f"| disk: bytes / files / stores | {size:,} / {files:,} / {args.batch:,} |",
               f"| disk bytes per env-step | {size / total:.3f} |"]
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
 import jax
 import mujoco
@@ -28,6 +27,7 @@ from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
 from sim.params import world_params
 from sim.world import SimWorld, make_world
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
 def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
@@ -105,10 +105,7 @@ def main() -> None:
             r, c = rate(world, batch, args.steps)
             lines.append(f"| {name} | {model.ngeom} | {batch:,} | {r:,.0f} | {c:.0f} |")
             print(lines[-1], flush=True)
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ select_gl()     # before MuJoCo is imported
 from analysis.render import RenderConfig, render, render_many  # noqa: E402
 from sim.config import RolloutConfig  # noqa: E402
 from sim.generate import generate  # noqa: E402
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
 def main() -> None:
@@ -53,10 +54,7 @@ def main() -> None:
              f"{os.environ.get('MUJOCO_GL')}", "",
              "| video | stores | frames | frames/s |", "|---|---:|---:|---:|"]
     lines += [f"| {n} | {b} | {f:,} | {r:.0f} |" for n, b, f, r in rows]
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

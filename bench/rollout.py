@@ -20,7 +20,6 @@ import platform
 import shutil
 import tempfile
 import time
-from pathlib import Path
 
 import jax
 
@@ -31,6 +30,7 @@ from sim.determinism import deterministic_gpu
 from sim.generate import generate_batch
 from sim.processes import cpu_process_pool
 from sim.world import make_world
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
 _WORLDS: dict = {}
@@ -135,10 +135,7 @@ def main() -> None:
     for name, backend, batch, rate, compile_s, ratio in rows:
         comp = "" if compile_s is None else f"{compile_s:.0f}"
         lines.append(f"| {name} | {backend} | {batch:,} | {rate:,.0f} | {comp} | {ratio:.2f} |")
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 CHILD = """
 import json, sys, time
@@ -26,6 +25,7 @@ import jax
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
 from sim.world import make_world
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 world, batch, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 config = RolloutConfig(world=world, steps=steps, chunk_steps=steps, full_rate=False)
 runner = MjxRollout(make_world(world), config, batch)
@@ -89,10 +89,7 @@ def main() -> None:
         speedup = r["rate"] / base
         lines.append(f"| {r['devices']} | {r['devices'] * args.per_device:,} | {'yes' if r['sharded'] else 'no'} | "
                      f"{r['rate']:,.0f} | {speedup:.2f} | {speedup / r['devices']:.0%} |")
-    text = "\n".join(lines)
-    print(text)
-    if args.out:
-        Path(args.out).write_text(text + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":
