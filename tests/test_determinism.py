@@ -46,20 +46,27 @@ def store(tmp_path_factory):
 TRAIN = ["train", "--task", "events", "--seeds", "4", "--neurons", "30", "--folds", "3", "--quiet"]
 
 
-def test_same_training_same_tables(store, tmp_path):
+@pytest.fixture(scope="module")
+def one_device_training(store, tmp_path_factory):
+    out = tmp_path_factory.mktemp("train1")
     for name in ("a", "b"):
-        rcnav(*TRAIN, "--data", str(store), "--out", str(tmp_path / name),
+        rcnav(*TRAIN, "--data", str(store), "--out", str(out / name),
               env={"XLA_FLAGS": "--xla_force_host_platform_device_count=1"})
+    return out
+
+
+def test_same_training_same_tables(one_device_training):
+    out = one_device_training
     for table in ("errors.csv", "summary.csv", "confusion.npz", "predictions.npz"):
-        assert (tmp_path / "a" / table).read_bytes() == (tmp_path / "b" / table).read_bytes(), table
+        assert (out / "a" / table).read_bytes() == (out / "b" / table).read_bytes(), table
 
 
-def test_seeds_split_over_devices_give_the_same_table(store, tmp_path):
+def test_seeds_split_over_devices_give_the_same_table(store, tmp_path, one_device_training):
     """4 reservoirs on 1, 2 and 4 XLA CPU devices: the same errors per seed."""
     import csv
 
-    tables = {}
-    for devices in (1, 2, 4):
+    tables = {1: list(csv.DictReader(open(one_device_training / "a" / "errors.csv")))}
+    for devices in (2, 4):
         out = tmp_path / f"d{devices}"
         rcnav(*TRAIN, "--data", str(store), "--out", str(out),
               env={"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"})

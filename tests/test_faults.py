@@ -115,11 +115,19 @@ def test_disk_full_while_creating_leaves_nothing(tmp_path, monkeypatch, capsys):
     assert not out.exists()
 
 
-def test_disk_full_in_an_mjx_batch_resumes(tmp_path, monkeypatch):
+BATCH_CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
+
+
+@pytest.fixture(scope="module")
+def clean_batch(tmp_path_factory):
+    from sim.generate import generate_batch
+    return generate_batch(BATCH_CFG, tmp_path_factory.mktemp("clean"), 2, backend="mjx", progress=False)
+
+
+def test_disk_full_in_an_mjx_batch_resumes(tmp_path, monkeypatch, clean_batch):
     from sim.generate import generate_batch
 
-    cfg = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
-    reference = generate_batch(cfg, tmp_path / "ref", 2, backend="mjx", progress=False)
+    cfg, reference = BATCH_CFG, clean_batch
     with disk_full(monkeypatch, chunk=1, after_writes=3):
         with pytest.raises(StoreWriteError, match="disk full.*200 committed steps are kept"):
             generate_batch(cfg, tmp_path / "b", 2, backend="mjx", progress=False, writers=0)
@@ -221,14 +229,13 @@ def test_check_names_the_damage_and_the_loader_refuses_it(sound, tmp_path, capsy
         assert not (tmp_path / "t").exists()
 
 
-def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch):
+def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch, clean_batch):
     import jax.numpy as jnp
 
     from sim.backend_mjx import MjxRollout
     from sim.generate import generate_batch
 
-    cfg = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
-    clean = generate_batch(cfg, tmp_path / "clean", 2, backend="mjx", progress=False)
+    cfg, clean = BATCH_CFG, clean_batch
     real = MjxRollout.initial_carry
 
     def poisoned(self):
