@@ -18,28 +18,21 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+from results_table import emit  # bench/ is on sys.path when run as a script
 
 CHILD = """
-import json, sys, time
+import json, sys
+sys.path.insert(0, sys.argv[4])          # bench/: the same measurement as bench/rollout.py
 import jax
-from sim.backend_mjx import MjxRollout
-from sim.config import RolloutConfig
+from rollout import mjx_rate
+from sim.backend_mjx import batch_sharding
 from sim.world import make_world
-from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 world, batch, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-config = RolloutConfig(world=world, steps=steps, chunk_steps=steps, full_rate=False)
-runner = MjxRollout(make_world(world), config, batch)
-carry = runner.initial_carry()
-carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
-jax.block_until_ready(out)
-best = float("inf")
-for _ in range(2):
-    t = time.perf_counter()
-    carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
-    jax.block_until_ready(out)
-    best = min(best, time.perf_counter() - t)
+rate, _ = mjx_rate(make_world(world), steps, batch)
 print(json.dumps({"devices": len(jax.devices()), "kind": jax.devices()[0].device_kind,
-                  "sharded": runner.sharding is not None, "rate": batch * steps / best}))
+                  "sharded": batch_sharding(batch) is not None, "rate": rate}))
 """
 
 
@@ -72,7 +65,8 @@ def main() -> None:
             env["JAX_PLATFORMS"] = "cpu"
             env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={n}".strip()
         t = time.perf_counter()
-        run = subprocess.run([sys.executable, "-c", CHILD, args.world, str(n * args.per_device), str(args.steps)],
+        run = subprocess.run([sys.executable, "-c", CHILD, args.world, str(n * args.per_device), str(args.steps),
+                              str(Path(__file__).resolve().parent)],
                              capture_output=True, text=True, env=env)
         if run.returncode:
             raise SystemExit(run.stderr[-2000:])
