@@ -20,7 +20,7 @@ import zarr
 
 from .store import ARRAYS, CARRY, SCHEMA_VERSION, StoreError, read_marker
 
-# values each array may hold (inclusive), beyond being finite; None: no bound
+# the values these arrays may hold (inclusive), beyond being finite
 RANGES = {"distance": (0.0, 1.0), "colour": (0.0, 1.0), "contact": (0.0, 1.0), "steering": (0.0, 1.0),
           "targets": (0.0, 1.0)}
 LABELS = ("event", "location")

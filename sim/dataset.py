@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import zarr
 
+from .check import missing_chunks
 from .store import ARRAYS, StoreError, read_marker
 
 
@@ -69,8 +70,6 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
     factor = int(attrs.get("resample_factor", 1)) if group == "resampled" else 1
     n = int(marker["committed_steps"]) // factor
     arrays = {}
-    from .check import missing_chunks
-
     for name in ARRAYS:
         key = f"{group}/{name}"
         try:
