@@ -1,8 +1,10 @@
 """MJX backend: a batch of rollouts, vmapped over seeds, ``lax.scan`` over time, in chunks.
 
 The step for one robot is the C backend's step with jax.numpy: the same
-``agent.world_step`` / ``agent.agent_step`` functions, the rays cast with one
-``mjx.ray`` per site (distance and hit geom), touch sensors from MJX's sensordata.
+``agent.world_step`` / ``agent.agent_step`` functions, the rays cast in one pass of
+``mjx.ray``'s intersection functions over the geoms within sensor range
+(``rays_mjx``: distance and hit geom, equal to ``mjx.ray``'s readings), touch sensors
+from MJX's sensordata.
 Batch element ``b`` uses seed ``config.seed + b``: its noise is the C backend's for
 that seed (``noise.block_noise``), so the two backends agree within float32 error.
 Each chunk is resampled on the device; while the host writes chunk k, the device
@@ -24,12 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjcf import constants as C
-
 from . import agent as A
 from .config import RolloutConfig
 from .mjx_import import load_mjx
 from .noise import block_noise, rollout_key
+from .rays_mjx import RayCandidates, cast
 from .resample import resample_records
 from .world import SimWorld
 
@@ -72,6 +73,8 @@ class MjxRollout:
         # elements never interact, so XLA partitions the vmapped chunk without communication
         self.sharding = batch_sharding(batch)
         self.keys = self._spread(jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32)))
+        self.rays = RayCandidates.build(world.model, world.ids.robot_body,
+                                        float(world.spec.robot.radius + world.spec.sensors.range))
         self.points = jnp.asarray(np.array(world.spec.location_points, np.float32).reshape(-1, 2))
         # model and params are arguments, not constants baked into the program: compiling is
         # faster and one compiled program serves every seed and config of a world and shape
@@ -141,8 +144,7 @@ class MjxRollout:
         direction = pose[2] + p.ray_angles
         vec = jnp.stack([jnp.cos(direction), jnp.sin(direction), jnp.zeros_like(direction)], axis=-1)
         pnt = jnp.array([pose[0], pose[1], p.radius])
-        dist, geom = jax.vmap(lambda v: mjx.ray(m, data, pnt, v, tuple(C.RAY_GEOMGROUP.tolist()),
-                                                True, ids.robot_body))(vec)
+        dist, geom = cast(self.rays, m, data, pnt, vec)
         touch = data.sensordata[ids.touch_adr]
         state, qvel, wheels, record = A.agent_step(jnp, p, self.config.controller, state, pose, dist,
                                                    geom, touch, n_dist, n_wander, obstacle_mocap,
