@@ -1,18 +1,23 @@
 """Where an MJX step's time goes: each part of the step timed alone, side by side.
 
-Every row is a ``lax.scan`` of one part over ``--steps`` steps, vmapped over the batch,
-from the state a real rollout reached after one chunk (so contacts and obstacle
-positions are those of the rollout). Rows:
+Every row is a ``lax.scan`` over ``--steps`` steps, vmapped over the batch, from the
+state a real rollout reached after one chunk (so contacts and obstacle positions are
+those of the rollout). Rows:
 
-  rollout step          the whole step of ``MjxRollout`` (rays, controller, labels,
-                        resampling, ``mjx.step``)
-  mjx.step              the physics step alone (the wheel speeds held at their last value)
-  mjx.step, no contacts the same with contacts disabled (what collision + constraints cost)
-  mjx.step, no sensors  the same model without its 17 touch sensors
-  mjx.kinematics        the kinematics pass the ray pass needs
-  ray pass, culled      ``rays_mjx.cast``: the geoms within sensor range
-  ray pass, mjx.ray     ``mjx.ray`` on each of the 17 rays (every geom)
-  agent step            readings, controller, labels (``agent.agent_step``) on fixed rays
+  rollout step                   the whole step of ``MjxRollout`` (rays, controller,
+                                 labels, resampling, ``mjx.step``)
+  rollout step, mjx.ray pass     the same with ``mjx.ray`` on each ray (every geom)
+                                 instead of the culled pass
+  rollout step, no contacts      contacts disabled (what collision + constraints cost)
+  rollout step, no touch sensors sensors disabled (what the 17 touch sensors cost)
+  mjx.kinematics                 the kinematics pass the ray pass needs, alone
+  ray pass, culled               ``rays_mjx.cast`` (the geoms within sensor range), alone
+  ray pass, mjx.ray              ``mjx.ray`` on each of the 17 rays, alone
+  agent step                     readings, controller, labels (``agent.agent_step``) on
+                                 fixed rays, alone
+
+The rows without "rollout" are scans of that part alone (XLA fuses it differently inside
+the whole step, so they are not an additive split of the first row).
 
     python bench/step_parts.py [--world maze64] [--batches 16384 65536] [--steps 200] [--out FILE]
 """
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import time
 
 import jax
@@ -33,8 +39,7 @@ from sim import agent as A
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
 from sim.mjx_import import load_mjx
-from sim.rays_mjx import cast
-from sim.world import make_world
+from sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
@@ -50,29 +55,46 @@ def timed(fn, carry, steps: int) -> float:
     return best
 
 
-def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
-    mjx = load_mjx()
-    world = make_world(world_name)
-    config = RolloutConfig(world=world_name, steps=steps, chunk_steps=steps, full_rate=False)
+def mjx_ray_pass(world: SimWorld):
+    """``mjx.ray`` on each ray: every geom tested (the pass the culled one replaces)."""
+    mjx, ids = load_mjx(), world.ids
+    return lambda m, d, pnt, vecs: jax.vmap(
+        lambda v: mjx.ray(m, d, pnt, v, tuple(C.RAY_GEOMGROUP.tolist()), True, ids.robot_body))(vecs)
+
+
+def rollout_time(world: SimWorld, batch: int, steps: int, every_geom: bool = False):
+    """(seconds per chunk, the runner, the carry after one chunk) of ``MjxRollout``."""
+    config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
     runner = MjxRollout(world, config, batch)
-    carry = runner.initial_carry()
-    carry, _ = runner.run_chunk(carry, 0, steps, full_rate=False)      # a realistic state
+    if every_geom:
+        runner.ray_pass = mjx_ray_pass(world)
+    carry, _ = runner.run_chunk(runner.initial_carry(), 0, steps, full_rate=False)
     best = float("inf")
     for _ in range(3):       # the first call with a device-made carry may compile again
         start = time.perf_counter()
         jax.block_until_ready(runner.run_chunk(carry, 0, steps, full_rate=False))
         best = min(best, time.perf_counter() - start)
-    rows = [("rollout step", best)]
-    data, state = carry
-    m, ids, p = runner.model, world.ids, runner.params
+    return best, runner, carry
 
-    no_contact = copy.copy(world.model)
-    no_contact.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    no_sensor = copy.copy(world.model)
-    no_sensor.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-    for name, model in [("mjx.step", m), ("mjx.step, no contacts", mjx.put_model(no_contact)),
-                        ("mjx.step, no sensors", mjx.put_model(no_sensor))]:
-        rows.append((name, timed(jax.vmap(lambda d, model=model: mjx.step(model, d)), data, steps)))
+
+def with_disabled(world: SimWorld, flag) -> SimWorld:
+    model = copy.copy(world.model)
+    model.opt.disableflags |= flag
+    return dataclasses.replace(world, model=model)
+
+
+def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
+    mjx = load_mjx()
+    world = make_world(world_name)
+    seconds, runner, carry = rollout_time(world, batch, steps)
+    rows = [("rollout step", seconds),
+            ("rollout step, mjx.ray pass", rollout_time(world, batch, steps, every_geom=True)[0]),
+            ("rollout step, no contacts",
+             rollout_time(with_disabled(world, mujoco.mjtDisableBit.mjDSBL_CONTACT), batch, steps)[0]),
+            ("rollout step, no touch sensors",
+             rollout_time(with_disabled(world, mujoco.mjtDisableBit.mjDSBL_SENSOR), batch, steps)[0])]
+    data, state = carry
+    m, ids, p, config = runner.model, world.ids, runner.params, runner.config
 
     def kinematics(d):
         return mjx.kinematics(m, d.replace(qpos=d.qpos + 1e-6))
@@ -84,25 +106,20 @@ def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
         vec = jnp.stack([jnp.cos(direction), jnp.sin(direction), jnp.zeros_like(direction)], -1)
         return jnp.array([pose[0], pose[1], p.radius]), vec
 
-    def culled(c):
-        d, acc = c
-        pnt, vec = ray_input(d)
-        dist, geom = cast(runner.rays, m, d, pnt + acc * 1e-9, vec)
-        return d, acc + dist[0] + geom[0]
-
-    def every_geom(c):
-        d, acc = c
-        pnt, vec = ray_input(d)
-        dist, geom = jax.vmap(lambda v: mjx.ray(m, d, pnt + acc * 1e-9, v, tuple(C.RAY_GEOMGROUP.tolist()),
-                                                True, ids.robot_body))(vec)
-        return d, acc + dist[0] + geom[0]
+    def ray_part(ray_pass):
+        def part(c):
+            d, acc = c
+            pnt, vec = ray_input(d)
+            dist, geom = ray_pass(m, d, pnt + acc * 1e-9, vec)
+            return d, acc + dist[0] + geom[0]
+        return jax.vmap(part)
 
     acc = jnp.zeros(batch, jnp.float32)
-    rows.append(("ray pass, culled", timed(jax.vmap(culled), (data, acc), steps)))
-    rows.append(("ray pass, mjx.ray", timed(jax.vmap(every_geom), (data, acc), steps)))
+    rows.append(("ray pass, culled", timed(ray_part(runner.ray_pass), (data, acc), steps)))
+    rows.append(("ray pass, mjx.ray", timed(ray_part(mjx_ray_pass(world)), (data, acc), steps)))
 
     pnt, vec = jax.vmap(ray_input)(data)
-    dist, geom = jax.vmap(lambda d, pn, v: cast(runner.rays, m, d, pn, v))(data, pnt, vec)
+    dist, geom = jax.vmap(lambda d, pn, v: runner.ray_pass(m, d, pn, v))(data, pnt, vec)
     touch = data.sensordata[:, ids.touch_adr]
     zeros = jnp.zeros((batch, C.N_RAYS), jnp.float32)
 

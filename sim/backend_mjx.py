@@ -73,8 +73,9 @@ class MjxRollout:
         # elements never interact, so XLA partitions the vmapped chunk without communication
         self.sharding = batch_sharding(batch)
         self.keys = self._spread(jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32)))
-        self.rays = RayCandidates.build(world.model, world.ids.robot_body,
-                                        float(world.spec.robot.radius + world.spec.sensors.range))
+        rays = RayCandidates.build(world.model, world.ids.robot_body,
+                                   float(world.spec.robot.radius + world.spec.sensors.range))
+        self.ray_pass = partial(cast, rays)      # (m, data, pnt, vecs) -> (dist, geom)
         self.points = jnp.asarray(np.array(world.spec.location_points, np.float32).reshape(-1, 2))
         # model and params are arguments, not constants baked into the program: compiling is
         # faster and one compiled program serves every seed and config of a world and shape
@@ -144,7 +145,7 @@ class MjxRollout:
         direction = pose[2] + p.ray_angles
         vec = jnp.stack([jnp.cos(direction), jnp.sin(direction), jnp.zeros_like(direction)], axis=-1)
         pnt = jnp.array([pose[0], pose[1], p.radius])
-        dist, geom = cast(self.rays, m, data, pnt, vec)
+        dist, geom = self.ray_pass(m, data, pnt, vec)
         touch = data.sensordata[ids.touch_adr]
         state, qvel, wheels, record = A.agent_step(jnp, p, self.config.controller, state, pose, dist,
                                                    geom, touch, n_dist, n_wander, obstacle_mocap,

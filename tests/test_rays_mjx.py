@@ -1,0 +1,69 @@
+"""The culled MJX ray pass (``sim.rays_mjx``) against ``mjx.ray`` over every geom.
+
+Random robot poses over each world's whole area (inside walls too, and beyond them),
+obstacles and targets at random places: wherever ``mjx.ray`` hits a geom within sensor
+range, the culled pass hits the same geom at the same distance, bit for bit; where
+``mjx.ray`` reads nothing in range, so does the culled pass.
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import mjcf
+from mjcf import constants as C
+from sim import readings
+from sim.mjx_import import load_mjx
+from sim.rays_mjx import CELL, RayCandidates, cast
+from sim.world import make_world
+
+POSES = 600
+
+
+@pytest.mark.parametrize("name", mjcf.world_names())
+def test_culled_rays_equal_mjx_ray(name):
+    mjx = load_mjx()
+    world = make_world(name)
+    ids, p = world.ids, world.params
+    cand = RayCandidates.build(world.model, ids.robot_body, float(p.radius + p.sensor_range))
+    assert cand.max_candidates < world.model.ngeom
+    m = mjx.put_model(world.model)
+    rng = np.random.default_rng(1)
+    lo = cand.origin - 0.5                                   # half a metre beyond the grid too
+    hi = cand.origin + CELL * np.array(cand.shape) + 0.5
+    xy = rng.uniform(lo, hi, (POSES, 2)).astype(np.float32)
+    heading = rng.uniform(-np.pi, np.pi, POSES).astype(np.float32)
+    mocap = rng.uniform(np.r_[lo, 0.05], np.r_[hi, 0.15], (POSES, world.model.nmocap, 3)).astype(np.float32)
+    data0 = mjx.make_data(m)
+
+    def both(xy, heading, mocap):
+        qpos = data0.qpos.at[ids.qpos_adr].set(jnp.r_[xy, heading])
+        d = mjx.kinematics(m, data0.replace(qpos=qpos, mocap_pos=mocap))
+        direction = heading + p.ray_angles
+        vec = jnp.stack([jnp.cos(direction), jnp.sin(direction), jnp.zeros_like(direction)], -1)
+        pnt = jnp.array([xy[0], xy[1], p.radius])
+        every = jax.vmap(lambda v: mjx.ray(m, d, pnt, v, tuple(C.RAY_GEOMGROUP.tolist()), True,
+                                           ids.robot_body))(vec)
+        return every, cast(cand, m, d, pnt, vec)
+
+    (dist_a, geom_a), (dist_b, geom_b) = jax.device_get(jax.jit(jax.vmap(both))(xy, heading, mocap))
+    seen_a = readings.in_range(np, p, dist_a, geom_a)
+    seen_b = readings.in_range(np, p, dist_b, geom_b)
+    assert seen_a.mean() > 0.2                      # the poses do see walls
+    np.testing.assert_array_equal(seen_a, seen_b)
+    np.testing.assert_array_equal(geom_a[seen_a], geom_b[seen_a])
+    np.testing.assert_array_equal(dist_a[seen_a], dist_b[seen_a])
+
+
+def test_mesh_in_ray_groups_is_refused():
+    spec = mujoco.MjSpec()
+    spec.add_mesh(name="rock", uservert=[0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1])
+    spec.worldbody.add_geom(name="rock", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="rock",
+                            group=C.GROUP_OBSTACLE)
+    body = spec.worldbody.add_body(name="robot")
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1, 0, 0], group=C.GROUP_ROBOT)
+    model = spec.compile()
+    with pytest.raises(ValueError, match="'rock'.*mesh"):
+        RayCandidates.build(model, 1, 1.0)
