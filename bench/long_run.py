@@ -116,6 +116,12 @@ def main() -> None:
     for t, steps, rss, gpu in samples:
         lines.append(f"| {t:.0f} | {steps:,} | {rss:,.0f} | {'' if gpu is None else f'{gpu:,.0f}'} |")
 
+    def streaming_rate(part):
+        moved = [s for s in part if s[1] > part[0][1]] if part else []
+        if not moved:
+            return "n/a"
+        return f"{(moved[-1][1] - part[0][1]) / (moved[-1][0] - part[0][0]):,.0f}"
+
     def peak(part, column):
         values = [s[column] for s in part if s[column] is not None]
         return f"{max(values):,.0f}" if values else "n/a"
@@ -128,6 +134,7 @@ def main() -> None:
     lines += ["", "| figure | value |", "|---|---:|",
               f"| env-steps | {total:,} |", f"| wall s (with compilation) | {wall:,.0f} |",
               f"| env-steps/s over the run | {total / wall:,.0f} |",
+              f"| env-steps/s streaming (first to last commit sampled) | {streaming_rate(streaming)} |",
               f"| peak host RSS MB: compiling / streaming, first half / second half | "
               f"{peak(compiling, 2)} / {peak(first, 2)} / {peak(second, 2)} |",
               f"| peak GPU MB: compiling / streaming, first half / second half | "

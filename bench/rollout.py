@@ -4,8 +4,9 @@ Everything a dataset needs is computed: controller, distances, colours, contacts
 labels, dynamic obstacles, and the on-device resampling. The streaming rows run
 ``generate_batch`` (one Zarr store per element, written by worker processes while the
 device computes the next chunk) against the raw rollout rate of the same batch and
-chunk length; their rate counts the chunks after the first (the first carries the
-compilation and the stores' creation). Prints one table, measured in one run:
+chunk length; their rate is the steady state over the chunks after the first (the first
+carries the compilation and the stores' creation), the time the last chunk's writes
+take after it is given separately. Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
                             [--steps 500] [--stream-batch 4096] [--stream-chunk 10000]
@@ -76,8 +77,11 @@ def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
     return batch * steps / best, compile_s
 
 
-def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str) -> float:
-    """env-steps/s of ``generate_batch`` to disk over the chunks after the first."""
+def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str) -> tuple[float, float]:
+    """(env-steps/s, tail s) of ``generate_batch`` to disk: the rate at which chunks after the
+    first are handed to the writers (the pipeline's steady state: each hand-over waits for
+    the device's chunk and for the writers' previous one), and the seconds from the last
+    hand-over to the end (that chunk's writes and the stores' finishing, once per run)."""
     config = RolloutConfig(world=world_name, steps=chunk * chunks, chunk_steps=chunk, full_rate=False)
     out = tempfile.mkdtemp(dir=root)
     marks: list[float] = []
@@ -87,7 +91,7 @@ def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str)
         end = time.perf_counter()
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    return batch * chunk * (chunks - 1) / (end - marks[0])
+    return batch * chunk * (chunks - 1) / (marks[-1] - marks[0]), end - marks[-1]
 
 
 def main() -> None:
@@ -123,9 +127,10 @@ def main() -> None:
             raw, compile_s = mjx_rate(world, args.stream_chunk, batch)
             rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, raw", batch, raw, compile_s, raw / c))
             print(rows[-1], flush=True)
-            rate = stream_rate(name, batch, args.stream_chunk, args.stream_chunks, args.stream_dir)
+            rate, tail = stream_rate(name, batch, args.stream_chunk, args.stream_chunks, args.stream_dir)
             rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, streamed to stores "
-                               f"({rate / raw:.0%} of raw)", batch, rate, None, rate / c))
+                               f"({rate / raw:.0%} of raw; then {tail:.0f} s to write the last chunk "
+                               "and finish)", batch, rate, None, rate / c))
             print(rows[-1], flush=True)
     lines = [f"env-steps/s, {device}, {cores} CPU cores ({platform.processor() or platform.machine()}), "
              f"jax {jax.__version__}; MJX chunks of {args.steps} steps, C rollouts of {args.cpu_steps}; "
