@@ -6,8 +6,9 @@ Python time per chunk than a GPU needs to compute the next one, so the stores ar
 split into contiguous shards, each owned by one spawned worker process that keeps its
 ``StoreWriter`` objects (and their locks) for the whole run.
 
-``write_chunk`` hands chunk k to the workers and returns at once, after waiting
-for chunk k - 1 to be committed: host memory holds at most two chunks, and the
+The workers open (or create) their stores while the caller goes on; ``write_chunk``
+hands chunk k to the workers and returns at once, after waiting for chunk k - 1 to be
+committed: host memory holds at most two chunks, and the
 writes of chunk k overlap the device's computing of chunk k + 1. With
 ``workers=0`` the same shard code runs in this process (small batches, tests).
 
@@ -149,17 +150,19 @@ class BatchStoreWriter:
         bounds = np.linspace(0, len(requests), n_shards + 1).round().astype(int)
         self.slices = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
         self.shards: list = []
+        self.in_flight = False
         try:
             if workers == 0:
                 self.shards = [_LocalShard(requests)]
             else:
                 with cpu_children() as context:
                     self.shards = [_RemoteShard(context, requests[s]) for s in self.slices]
-                self._gather()
+                # the workers open their stores while the caller goes on (compiling, the
+                # first chunk); the first call that needs them waits for their replies
+                self.in_flight = True
         except BaseException:
             self.abort()
             raise
-        self.in_flight = False
 
     def _broadcast(self, command: str, per_shard=None) -> None:
         for i, shard in enumerate(self.shards):
@@ -202,7 +205,8 @@ class BatchStoreWriter:
         self.in_flight = True
 
     def wait(self) -> None:
-        """Returns once every chunk handed over is committed (raising a worker's error)."""
+        """Returns once every store is open and every chunk handed over is committed
+        (raising a worker's error)."""
         if self.in_flight:
             self.in_flight = False
             self._gather()

@@ -144,13 +144,17 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     # writer processes: one per core but one (the parent feeds the device)
     if writers is None:
         writers = 0 if batch < 64 else max(1, min(32, (os.cpu_count() or 2) - 1))
+    fresh = not any(p.exists() for p in paths)
     stores = BatchStoreWriter([(p, _writer_kwargs(world, c, "mjx", overwrite))
                                for c, p in zip(configs, paths)], writers)
     try:
-        # Resume: the stores of a batch commit one after another, so a kill can leave them
-        # one chunk apart; all continue from the earliest commit (each keeps two carries).
-        done = min(stores.committed)
-        carries = stores.align(done)
+        if fresh:        # nothing to resume: the device starts while the workers create the stores
+            done, carries = 0, None
+        else:
+            # Resume: the stores of a batch commit one after another, so a kill can leave them
+            # one chunk apart; all continue from the earliest commit (each keeps two carries).
+            done = min(stores.committed)
+            carries = stores.align(done)
         start_chunk = done // config.chunk_steps
         with tqdm(total=config.steps * batch, initial=done * batch, unit="step", unit_scale=True,
                   disable=not progress, desc=f"{world.spec.name} mjx x{batch}") as bar:
