@@ -121,15 +121,16 @@ def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
     pnt, vec = jax.vmap(ray_input)(data)
     dist, geom = jax.vmap(lambda d, pn, v: runner.ray_pass(m, d, pn, v))(data, pnt, vec)
     touch = data.sensordata[:, ids.touch_adr]
-    zeros = jnp.zeros((batch, C.N_RAYS), jnp.float32)
+    zeros = jnp.zeros(C.N_RAYS, jnp.float32)
 
     def agent(c):
-        s, pose = c
-        s, qvel, wheels, record = A.agent_step(jnp, p, config.controller, s, pose, dist[0], geom[0],
-                                               touch[0], zeros[0], jnp.float32(0.0), jnp.zeros((0, 3)), None)
-        return s, pose + 1e-6 * qvel
+        s, pose, *readings = c
+        s, qvel, wheels, record = A.agent_step(jnp, p, config.controller, s, pose, *readings[:3],
+                                               zeros, jnp.float32(0.0), readings[3], None)
+        return (s, pose + 1e-6 * qvel, *readings)
     poses = data.qpos[:, ids.qpos_adr]
-    rows.append(("agent step", timed(jax.vmap(agent), (state, poses), steps)))
+    obstacles = data.mocap_pos[:, ids.obstacle_mocap]
+    rows.append(("agent step", timed(jax.vmap(agent), (state, poses, dist, geom, touch, obstacles), steps)))
     return rows
 
 

@@ -30,7 +30,7 @@ from . import agent as A
 from .config import RolloutConfig
 from .mjx_import import load_mjx
 from .noise import block_noise, rollout_key
-from .rays_mjx import RayCandidates, cast
+from .rays_mjx import RayCandidates, cast, world_regions
 from .resample import resample_records
 from .world import SimWorld
 
@@ -74,7 +74,8 @@ class MjxRollout:
         self.sharding = batch_sharding(batch)
         self.keys = self._spread(jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32)))
         rays = RayCandidates.build(world.model, world.ids.robot_body,
-                                   float(world.spec.robot.radius + world.spec.sensors.range))
+                                   float(world.spec.robot.radius + world.spec.sensors.range),
+                                   world_regions(world))
         self.ray_pass = partial(cast, rays)      # (m, data, pnt, vecs) -> (dist, geom)
         self.points = jnp.asarray(np.array(world.spec.location_points, np.float32).reshape(-1, 2))
         # model and params are arguments, not constants baked into the program: compiling is

@@ -3,11 +3,12 @@
 ``mjx.ray`` tests every geom of the model against every ray: 17 rays x 42 geoms each step
 in ``maze64``, about half of the whole step on a GPU. A ray can only give a reading from
 a geom closer than ``radius + sensor range`` to the chassis centre (``readings.in_range``),
-so each robot position needs only the static geoms near it. :class:`RayCandidates`
-tabulates them once per world on a grid of robot positions; :func:`cast` then runs
-``mjx.ray``'s own per-geom intersection functions (``ray_geom``), frame mapping, filters and
-argmin over the static candidates of the robot's cell plus every geom that can move
-(mocap obstacles and targets).
+so each robot position needs only the geoms near it. :class:`RayCandidates` tabulates
+them once per world on a grid of robot positions: the static geoms, and the mocap
+obstacles and targets swept over the region their dynamics keep them in
+(:func:`world_regions`); :func:`cast` then runs ``mjx.ray``'s own per-geom intersection
+functions (``ray_geom``), frame mapping, filters and argmin over the candidates of the
+robot's cell plus any geom that could be anywhere.
 
 The readings equal ``mjx.ray``'s wherever a hit is within range (the nearest in-range geom
 is always a candidate); beyond range, both read "nothing". ``tests/test_rays_mjx.py``
@@ -55,28 +56,47 @@ def _aabb_half(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> np.ndarray
 
 @dataclasses.dataclass(frozen=True)
 class RayCandidates:
-    """Static candidate geoms per grid cell of robot positions, per geom type, and the
-    geoms that can move (always tested)."""
+    """Candidate geoms per grid cell of robot positions, per geom type (the static geoms
+    and those of bodies that move within a known region), and the geoms that can be
+    anywhere (always tested)."""
     origin: np.ndarray        # (2,) world xy of the grid's corner
     shape: tuple[int, int]    # cells along x, y
     static: dict              # geom type -> (cells, K) int32 geom ids, -1 = padding
     dynamic: dict             # geom type -> (n,) int32 geom ids
 
     @classmethod
-    def build(cls, model: mujoco.MjModel, robot_body: int, reach: float) -> "RayCandidates":
-        """``reach``: the farthest distance from the ray origin that gives a reading."""
+    def build(cls, model: mujoco.MjModel, robot_body: int, reach: float,
+              regions: dict[int, tuple] | None = None) -> "RayCandidates":
+        """``reach``: the farthest distance from the ray origin that gives a reading.
+
+        ``regions``: body id -> (lo, hi) xy corners of the box its origin stays in, for
+        bodies that move by translation only (mocap obstacles along their patrol, targets
+        in their place); their geoms join the per-cell tables, swept over that box. The
+        geoms of other moving bodies are tested from every cell."""
+        regions = regions or {}
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
         visible = _visible(model, robot_body)
-        welded = model.body_weldid[model.geom_bodyid] == 0
-        static_ids = np.nonzero(visible & welded)[0]
-        dynamic_ids = np.nonzero(visible & ~welded)[0]
+        body = model.geom_bodyid
+        welded = model.body_weldid[body] == 0
+        swept = np.isin(body, list(regions)) & ~welded
+        tabled = np.nonzero(visible & (welded | swept))[0]
+        dynamic_ids = np.nonzero(visible & ~welded & ~swept)[0]
         reach = reach + MARGIN
-        if static_ids.size:
-            centre = data.geom_xpos[static_ids, :2]
-            half = np.stack([_aabb_half(model, data, g) for g in static_ids])
-            lo = (centre - half).min(0) - reach
-            hi = (centre + half).max(0) + reach
+        # each tabled geom's box: its centre's range (a point if static) grown by its extent
+        box_lo, box_hi = [], []
+        for g in tabled:
+            centre, half = data.geom_xpos[g, :2], _aabb_half(model, data, g)
+            if swept[g]:
+                offset = centre - data.xpos[body[g], :2]
+                lo, hi = (np.asarray(v, np.float64) + offset for v in regions[int(body[g])])
+            else:
+                lo = hi = centre
+            box_lo.append(lo - half - MARGIN * swept[g])
+            box_hi.append(hi + half + MARGIN * swept[g])
+        box_lo, box_hi = np.array(box_lo).reshape(-1, 2), np.array(box_hi).reshape(-1, 2)
+        if tabled.size:
+            lo, hi = box_lo.min(0) - reach, box_hi.max(0) + reach
         else:
             lo = hi = np.zeros(2)
         shape = tuple(int(n) for n in np.maximum(np.ceil((hi - lo) / CELL), 1))
@@ -84,16 +104,16 @@ class RayCandidates:
         ix, iy = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
         cell_lo = lo + CELL * np.stack([ix.ravel(), iy.ravel()], -1)            # (cells, 2)
         static: dict = {}
-        if static_ids.size:
-            gap = np.maximum(0.0, np.maximum((centre - half)[None] - (cell_lo + CELL)[:, None],
-                                             cell_lo[:, None] - (centre + half)[None]))
+        if tabled.size:
+            gap = np.maximum(0.0, np.maximum(box_lo[None] - (cell_lo + CELL)[:, None],
+                                             cell_lo[:, None] - box_hi[None]))
             near = np.hypot(gap[..., 0], gap[..., 1]) <= reach                 # (cells, geoms)
-            for t in np.unique(model.geom_type[static_ids]):
-                of_type = model.geom_type[static_ids] == t
+            for t in np.unique(model.geom_type[tabled]):
+                of_type = model.geom_type[tabled] == t
                 k = max(int(near[:, of_type].sum(1).max()), 1)
                 table = np.full((near.shape[0], k), -1, np.int32)
                 for c, row in enumerate(near[:, of_type]):
-                    ids = static_ids[of_type][row]
+                    ids = tabled[of_type][row]
                     table[c, :ids.size] = ids
                 static[int(t)] = table
         dynamic = {int(t): dynamic_ids[model.geom_type[dynamic_ids] == t].astype(np.int32)
@@ -106,7 +126,7 @@ class RayCandidates:
 
     def cell(self, xy):
         """Flat index of the grid cell of a robot position (clipped to the grid: beyond
-        it, no static geom is in reach, so any cell's candidates give the same readings)."""
+        it, no tabled geom is in reach, so any cell's candidates give the same readings)."""
         i = jnp.clip(jnp.floor((xy - self.origin) / CELL).astype(jnp.int32), 0,
                      jnp.array(self.shape, jnp.int32) - 1)
         return i[0] * self.shape[1] + i[1]
@@ -143,3 +163,20 @@ def cast(candidates: RayCandidates, m, d, pnt, vecs):
     best = jnp.take_along_axis(dists, nearest[None], 0)[0]
     hit = jnp.isfinite(best)
     return jnp.where(hit, best, -1.0), jnp.where(hit, ids[nearest], -1)
+
+
+def world_regions(world) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """The regions of a world's mocap bodies for :meth:`RayCandidates.build`: a patrol
+    obstacle's centre stays on its segment p0-p1, a blinking one at p0, a target at its
+    place (``dynamics.obstacle_step`` / ``target_step``; hidden ones wait below the floor,
+    out of every ray's way, at the same xy)."""
+    model, ids, p = world.model, world.ids, world.params
+    body_of_mocap = {int(model.body_mocapid[b]): b for b in range(model.nbody) if model.body_mocapid[b] >= 0}
+    regions = {}
+    for k, mocap in enumerate(ids.obstacle_mocap):
+        ends = np.stack([p.obstacle_p0[k], p.obstacle_p1[k]]).astype(np.float64)
+        regions[body_of_mocap[int(mocap)]] = (ends.min(0), ends.max(0))
+    for k, mocap in enumerate(ids.target_mocap):
+        xy = np.asarray(p.target_xy[k], np.float64)
+        regions[body_of_mocap[int(mocap)]] = (xy, xy)
+    return regions

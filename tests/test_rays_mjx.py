@@ -1,9 +1,11 @@
 """The culled MJX ray pass (``sim.rays_mjx``) against ``mjx.ray`` over every geom.
 
 Random robot poses over each world's whole area (inside walls too, and beyond them),
-obstacles and targets at random places: wherever ``mjx.ray`` hits a geom within sensor
-range, the culled pass hits the same geom at the same distance, bit for bit; where
-``mjx.ray`` reads nothing in range, so does the culled pass.
+obstacles anywhere on their patrol segments and targets in their places, each shown or
+hidden at random (the candidate tables the backend uses, ``world_regions``), and, with
+no regions given, mocap bodies anywhere at all: wherever ``mjx.ray`` hits a geom within
+sensor range, the culled pass hits the same geom at the same distance, bit for bit;
+where ``mjx.ray`` reads nothing in range, so does the culled pass.
 """
 
 import jax
@@ -16,18 +18,38 @@ import mjcf
 from mjcf import constants as C
 from sim import readings
 from sim.mjx_import import load_mjx
-from sim.rays_mjx import CELL, RayCandidates, cast
+from sim.rays_mjx import CELL, RayCandidates, cast, world_regions
 from sim.world import make_world
 
 POSES = 600
 
 
-@pytest.mark.parametrize("name", mjcf.world_names())
-def test_culled_rays_equal_mjx_ray(name):
+def mocap_where_dynamics_put_them(world, rng, n):
+    """(n, nmocap, 3) mocap positions: obstacles along their segments, targets in place,
+    each visible or hidden below the floor."""
+    ids, p = world.ids, world.params
+    pos = np.zeros((n, world.model.nmocap, 3), np.float32)
+    for k, mocap in enumerate(ids.obstacle_mocap):
+        u = rng.uniform(0, 1, (n, 1))
+        pos[:, mocap, :2] = p.obstacle_p0[k] + u * (p.obstacle_p1[k] - p.obstacle_p0[k])
+        pos[:, mocap, 2] = np.where(rng.uniform(size=n) < 0.8, C.OBSTACLE_HALF_HEIGHT, C.HIDDEN_Z)
+    for k, mocap in enumerate(ids.target_mocap):
+        pos[:, mocap, :2] = p.target_xy[k]
+        pos[:, mocap, 2] = np.where(rng.uniform(size=n) < 0.8, p.target_half, C.HIDDEN_Z)
+    return pos
+
+
+CASES = [(name, "regions") for name in mjcf.world_names()] + [
+    (name, "anywhere") for name in mjcf.world_names() if make_world(name).model.nmocap]
+
+
+@pytest.mark.parametrize("name,mocap", CASES)
+def test_culled_rays_equal_mjx_ray(name, mocap):
     mjx = load_mjx()
     world = make_world(name)
     ids, p = world.ids, world.params
-    cand = RayCandidates.build(world.model, ids.robot_body, float(p.radius + p.sensor_range))
+    regions = world_regions(world) if mocap == "regions" else None
+    cand = RayCandidates.build(world.model, ids.robot_body, float(p.radius + p.sensor_range), regions)
     assert cand.max_candidates < world.model.ngeom
     m = mjx.put_model(world.model)
     rng = np.random.default_rng(1)
@@ -35,7 +57,10 @@ def test_culled_rays_equal_mjx_ray(name):
     hi = cand.origin + CELL * np.array(cand.shape) + 0.5
     xy = rng.uniform(lo, hi, (POSES, 2)).astype(np.float32)
     heading = rng.uniform(-np.pi, np.pi, POSES).astype(np.float32)
-    mocap = rng.uniform(np.r_[lo, 0.05], np.r_[hi, 0.15], (POSES, world.model.nmocap, 3)).astype(np.float32)
+    if regions is None:
+        mocap = rng.uniform(np.r_[lo, 0.05], np.r_[hi, 0.15], (POSES, world.model.nmocap, 3)).astype(np.float32)
+    else:
+        mocap = mocap_where_dynamics_put_them(world, rng, POSES)
     data0 = mjx.make_data(m)
 
     def both(xy, heading, mocap):
