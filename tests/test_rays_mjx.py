@@ -39,31 +39,28 @@ def mocap_where_dynamics_put_them(world, rng, n):
     return pos
 
 
-CASES = [(name, "regions") for name in mjcf.world_names()] + [
-    (name, "anywhere") for name in mjcf.world_names() if make_world(name).model.nmocap]
-
-
-@pytest.mark.parametrize("name,mocap", CASES)
-def test_culled_rays_equal_mjx_ray(name, mocap):
+@pytest.mark.parametrize("name", mjcf.world_names())
+def test_culled_rays_equal_mjx_ray(name):
     mjx = load_mjx()
     world = make_world(name)
     ids, p = world.ids, world.params
-    regions = world_regions(world) if mocap == "regions" else None
-    cand = RayCandidates.build(world.model, ids.robot_body, float(p.radius + p.sensor_range), regions)
-    assert cand.max_candidates < world.model.ngeom
+    reach = float(p.radius + p.sensor_range)
+    tables = RayCandidates.build(world.model, ids.robot_body, reach, world_regions(world))
+    anywhere = RayCandidates.build(world.model, ids.robot_body, reach)    # mocap always tested
+    assert tables.max_candidates < world.model.ngeom
     m = mjx.put_model(world.model)
     rng = np.random.default_rng(1)
-    lo = cand.origin - 0.5                                   # half a metre beyond the grid too
-    hi = cand.origin + CELL * np.array(cand.shape) + 0.5
-    xy = rng.uniform(lo, hi, (POSES, 2)).astype(np.float32)
-    heading = rng.uniform(-np.pi, np.pi, POSES).astype(np.float32)
-    if regions is None:
-        mocap = rng.uniform(np.r_[lo, 0.05], np.r_[hi, 0.15], (POSES, world.model.nmocap, 3)).astype(np.float32)
-    else:
-        mocap = mocap_where_dynamics_put_them(world, rng, POSES)
+    lo = tables.origin - 0.5                                   # half a metre beyond the grid too
+    hi = tables.origin + CELL * np.array(tables.shape) + 0.5
+    xy = rng.uniform(lo, hi, (2 * POSES, 2)).astype(np.float32)
+    heading = rng.uniform(-np.pi, np.pi, 2 * POSES).astype(np.float32)
+    # first half: mocap bodies where their dynamics put them; second half: anywhere
+    mocap = np.concatenate([
+        mocap_where_dynamics_put_them(world, rng, POSES),
+        rng.uniform(np.r_[lo, 0.05], np.r_[hi, 0.15], (POSES, world.model.nmocap, 3)).astype(np.float32)])
     data0 = mjx.make_data(m)
 
-    def both(xy, heading, mocap):
+    def passes(xy, heading, mocap):
         qpos = data0.qpos.at[ids.qpos_adr].set(jnp.r_[xy, heading])
         d = mjx.kinematics(m, data0.replace(qpos=qpos, mocap_pos=mocap))
         direction = heading + p.ray_angles
@@ -71,15 +68,18 @@ def test_culled_rays_equal_mjx_ray(name, mocap):
         pnt = jnp.array([xy[0], xy[1], p.radius])
         every = jax.vmap(lambda v: mjx.ray(m, d, pnt, v, tuple(C.RAY_GEOMGROUP.tolist()), True,
                                            ids.robot_body))(vec)
-        return every, cast(cand, m, d, pnt, vec)
+        return every, cast(tables, m, d, pnt, vec), cast(anywhere, m, d, pnt, vec)
 
-    (dist_a, geom_a), (dist_b, geom_b) = jax.device_get(jax.jit(jax.vmap(both))(xy, heading, mocap))
-    seen_a = readings.in_range(np, p, dist_a, geom_a)
-    seen_b = readings.in_range(np, p, dist_b, geom_b)
-    assert seen_a.mean() > 0.2                      # the poses do see walls
-    np.testing.assert_array_equal(seen_a, seen_b)
-    np.testing.assert_array_equal(geom_a[seen_a], geom_b[seen_a])
-    np.testing.assert_array_equal(dist_a[seen_a], dist_b[seen_a])
+    every, culled, culled_anywhere = jax.device_get(jax.jit(jax.vmap(passes))(xy, heading, mocap))
+    for (dist_a, geom_a), (dist_b, geom_b), rows in [(every, culled, slice(0, POSES)),
+                                                     (every, culled_anywhere, slice(None))]:
+        dist_a, geom_a, dist_b, geom_b = dist_a[rows], geom_a[rows], dist_b[rows], geom_b[rows]
+        seen_a = readings.in_range(np, p, dist_a, geom_a)
+        seen_b = readings.in_range(np, p, dist_b, geom_b)
+        assert seen_a.mean() > 0.2                      # the poses do see walls
+        np.testing.assert_array_equal(seen_a, seen_b)
+        np.testing.assert_array_equal(geom_a[seen_a], geom_b[seen_a])
+        np.testing.assert_array_equal(dist_a[seen_a], dist_b[seen_a])
 
 
 def test_mesh_in_ray_groups_is_refused():
