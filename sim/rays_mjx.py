@@ -61,8 +61,8 @@ class RayCandidates:
     anywhere (always tested)."""
     origin: np.ndarray        # (2,) world xy of the grid's corner
     shape: tuple[int, int]    # cells along x, y
-    static: dict              # geom type -> (cells, K) int32 geom ids, -1 = padding
-    dynamic: dict             # geom type -> (n,) int32 geom ids
+    tabled: dict              # geom type -> (cells, K) int32 geom ids, -1 = padding
+    always: dict              # geom type -> (n,) int32 geom ids tested from every cell
 
     @classmethod
     def build(cls, model: mujoco.MjModel, robot_body: int, reach: float,
@@ -81,7 +81,7 @@ class RayCandidates:
         welded = model.body_weldid[body] == 0
         swept = np.isin(body, list(regions)) & ~welded
         tabled = np.nonzero(visible & (welded | swept))[0]
-        dynamic_ids = np.nonzero(visible & ~welded & ~swept)[0]
+        anywhere = np.nonzero(visible & ~welded & ~swept)[0]
         reach = reach + MARGIN
         # each tabled geom's box: its centre's range (a point if static) grown by its extent
         box_lo, box_hi = [], []
@@ -103,7 +103,7 @@ class RayCandidates:
         # gap between each cell's square and each geom's box, per axis, then Euclidean
         ix, iy = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
         cell_lo = lo + CELL * np.stack([ix.ravel(), iy.ravel()], -1)            # (cells, 2)
-        static: dict = {}
+        tables: dict = {}
         if tabled.size:
             gap = np.maximum(0.0, np.maximum(box_lo[None] - (cell_lo + CELL)[:, None],
                                              cell_lo[:, None] - box_hi[None]))
@@ -115,14 +115,14 @@ class RayCandidates:
                 for c, row in enumerate(near[:, of_type]):
                     ids = tabled[of_type][row]
                     table[c, :ids.size] = ids
-                static[int(t)] = table
-        dynamic = {int(t): dynamic_ids[model.geom_type[dynamic_ids] == t].astype(np.int32)
-                   for t in np.unique(model.geom_type[dynamic_ids])}
-        return cls(lo.astype(np.float64), shape, static, dynamic)
+                tables[int(t)] = table
+        always = {int(t): anywhere[model.geom_type[anywhere] == t].astype(np.int32)
+                  for t in np.unique(model.geom_type[anywhere])}
+        return cls(lo.astype(np.float64), shape, tables, always)
 
     @property
     def max_candidates(self) -> int:
-        return sum(t.shape[1] for t in self.static.values()) + sum(d.size for d in self.dynamic.values())
+        return sum(t.shape[1] for t in self.tabled.values()) + sum(a.size for a in self.always.values())
 
     def cell(self, xy):
         """Flat index of the grid cell of a robot position (clipped to the grid: beyond
@@ -141,8 +141,8 @@ def cast(candidates: RayCandidates, m, d, pnt, vecs):
     intersection function, the alpha filter, the nearest hit."""
     ray_geom = load_mjx()._src.ray.ray_geom       # mjx.ray's per-geom functions
     cell = candidates.cell(pnt[:2])
-    groups = [(t, jnp.asarray(table)[cell]) for t, table in candidates.static.items()]
-    groups += [(t, jnp.asarray(ids)) for t, ids in candidates.dynamic.items()]
+    groups = [(t, jnp.asarray(table)[cell]) for t, table in candidates.tabled.items()]
+    groups += [(t, jnp.asarray(ids)) for t, ids in candidates.always.items()]
     groups.sort(key=lambda g: g[0])        # mjx.ray's order of types (ties go to the first)
     dists, ids = [], []
     for geom_type, id_ in groups:
