@@ -19,7 +19,8 @@ those of the rollout). Rows:
 The rows without "rollout" are scans of that part alone (XLA fuses it differently inside
 the whole step, so they are not an additive split of the first row).
 
-    python bench/step_parts.py [--world maze64] [--batches 16384 65536] [--steps 200] [--out FILE]
+    python bench/step_parts.py [--world maze64] [--batches 16384 65536] [--steps 200]
+                               [--nondeterministic] [--out FILE]
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import os
 import time
 
 import jax
@@ -38,6 +40,7 @@ from mjcf import constants as C
 from sim import agent as A
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
+from sim.determinism import deterministic_gpu
 from sim.mjx_import import load_mjx
 from sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
@@ -139,11 +142,15 @@ def main() -> None:
     parser.add_argument("--world", default="maze64")
     parser.add_argument("--batches", nargs="*", type=int, default=[16384, 65536])
     parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--nondeterministic", action="store_true",
+                        help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
     parser.add_argument("--out")
     args = parser.parse_args()
+    if not args.nondeterministic:
+        deterministic_gpu()
     device = jax.devices()[0].device_kind
     lines = [f"Parts of one MJX step, {args.world}, {device}, jax {jax.__version__}, scans of "
-             f"{args.steps} steps", "", "| part | batch | ns per env-step | env-steps/s |",
+             f"{args.steps} steps; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}", "", "| part | batch | ns per env-step | env-steps/s |",
              "|---|---:|---:|---:|"]
     for batch in args.batches:
         for name, seconds in parts(args.world, batch, args.steps):
