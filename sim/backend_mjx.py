@@ -100,7 +100,9 @@ class MjxRollout:
         return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
 
     def _spread(self, tree):
-        return tree if self.sharding is None else jax.device_put(tree, self.sharding)
+        """Puts ``tree`` on the device(s), committed like a chunk's outputs (an uncommitted
+        input would make the first chunk compile a program of its own)."""
+        return jax.device_put(tree, self.sharding or jax.devices()[0])
 
     def initial_carry(self):
         return self._spread(jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start))

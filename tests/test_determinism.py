@@ -29,7 +29,7 @@ def rcnav(*args, env=None):
 @pytest.mark.parametrize("backend", ["c", "mjx"])
 def test_same_command_same_bytes(tmp_path, backend):
     args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
-            "--batch", "2", "--backend", backend, "--quiet"]
+            "--batch", "2", "--backend", backend, "--full-rate", "--quiet"]
     rcnav(*args, "--out", str(tmp_path / "a"))
     rcnav(*args, "--out", str(tmp_path / "b"))
     a, b = digest(tmp_path / "a"), digest(tmp_path / "b")
@@ -88,11 +88,13 @@ def test_mjx_batch_split_over_devices_agrees_with_one_device(tmp_path):
 
     from sim.dataset import open_dataset
 
+    # the one-device run is test_same_command_same_bytes' MJX command: its compiled program
+    # comes from the persistent cache when that test ran first
     args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
             "--batch", "2", "--backend", "mjx", "--full-rate", "--quiet"]
     for devices in (1, 2):
         rcnav(*args, "--out", str(tmp_path / f"d{devices}"),
-              env={"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"})
+              env={} if devices == 1 else {"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"})
     for seed in (11, 12):
         for group in ("resampled", "full"):
             one = open_dataset(tmp_path / "d1" / f"corridor_blink_seed{seed}.zarr", group)

@@ -1,5 +1,6 @@
 """Every world compiles in C MuJoCo and in MJX; walls are merged into few boxes."""
 
+import jax
 import mujoco
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ def test_compiles_in_mujoco_and_mjx(name):
     assert (ids.geom_class == C.CLASS_WALL).sum() < n_wall_cells / 4
     mjx = load_mjx()
     mx = mjx.put_model(model)
-    dx = mjx.forward(mx, mjx.make_data(mx))
+    dx = jax.jit(mjx.forward)(mx, mjx.make_data(mx))    # eager, it would compile op by op
     assert np.all(np.isfinite(np.asarray(dx.qpos)))
 
 
