@@ -17,17 +17,15 @@ controller, rays, colours, labels and resampling are the same in all):
 from __future__ import annotations
 
 import argparse
-import time
 
 import jax
 import mujoco
 
 import mjcf
-from sim.backend_mjx import MjxRollout
-from sim.config import RolloutConfig
 from sim.params import world_params
 from sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
+from rollout import mjx_rate  # noqa: E402  (the same measurement as bench/rollout.py)
 
 
 def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
@@ -69,23 +67,6 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
              ("+newton 1", newton), ("+condim 1", condim)]]
 
 
-def rate(world: SimWorld, batch: int, steps: int) -> tuple[float, float]:
-    config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
-    runner = MjxRollout(world, config, batch)
-    carry = runner.initial_carry()
-    t0 = time.perf_counter()
-    carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
-    jax.block_until_ready(out)
-    compile_s = time.perf_counter() - t0
-    best = float("inf")
-    for _ in range(2):
-        t0 = time.perf_counter()
-        carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
-        jax.block_until_ready(out)
-        best = min(best, time.perf_counter() - t0)
-    return batch * steps / best, compile_s
-
-
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--world", default="maze64")
@@ -102,7 +83,7 @@ def main() -> None:
         ids = mjcf.model_ids(model)
         world = SimWorld(base.spec, model, ids, world_params(base.spec, ids, 100))
         for batch in args.batches:
-            r, c = rate(world, batch, args.steps)
+            r, c = mjx_rate(world, args.steps, batch)
             lines.append(f"| {name} | {model.ngeom} | {batch:,} | {r:,.0f} | {c:.0f} |")
             print(lines[-1], flush=True)
     emit(lines, args.out)

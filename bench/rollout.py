@@ -56,24 +56,29 @@ def c_rate(world: str, steps: int, cores: int) -> float:
         return total / (time.perf_counter() - start)
 
 
-def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
-    config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
-    runner = MjxRollout(world, config, batch)
-    carry = runner.initial_carry()
-
+def time_chunks(runner: MjxRollout, steps: int) -> tuple[float, float, object]:
+    """(best seconds of two chunks of ``steps``, seconds of the first chunk, which compiles,
+    and the carry after that first chunk) of a built ``MjxRollout``."""
     def run(carry):
-        return runner.run_chunk(carry, 0, steps, full_rate=False)
+        carry, out = runner.run_chunk(carry, 0, steps, full_rate=False)
+        jax.block_until_ready(out)
+        return carry
 
     start = time.perf_counter()
-    carry, out = run(carry)
-    jax.block_until_ready(out)
+    carry = first = run(runner.initial_carry())
     compile_s = time.perf_counter() - start
     best = float("inf")
     for _ in range(2):
         start = time.perf_counter()
-        carry, out = run(carry)
-        jax.block_until_ready(out)
+        carry = run(carry)
         best = min(best, time.perf_counter() - start)
+    return best, compile_s, first
+
+
+def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
+    """(env-steps/s, compile s) of MJX on ``world`` at ``batch``, chunks of ``steps``."""
+    config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
+    best, compile_s, _ = time_chunks(MjxRollout(world, config, batch), steps)
     return batch * steps / best, compile_s
 
 

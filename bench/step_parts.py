@@ -44,6 +44,7 @@ from sim.determinism import deterministic_gpu
 from sim.mjx_import import load_mjx
 from sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
+from rollout import time_chunks  # noqa: E402  (the same measurement as bench/rollout.py)
 
 
 def timed(fn, carry, steps: int) -> float:
@@ -71,12 +72,7 @@ def rollout_time(world: SimWorld, batch: int, steps: int, every_geom: bool = Fal
     runner = MjxRollout(world, config, batch)
     if every_geom:
         runner.ray_pass = mjx_ray_pass(world)
-    carry, _ = runner.run_chunk(runner.initial_carry(), 0, steps, full_rate=False)
-    best = float("inf")
-    for _ in range(3):       # the first call with a device-made carry may compile again
-        start = time.perf_counter()
-        jax.block_until_ready(runner.run_chunk(carry, 0, steps, full_rate=False))
-        best = min(best, time.perf_counter() - start)
+    best, _, carry = time_chunks(runner, steps)
     return best, runner, carry
 
 
