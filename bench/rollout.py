@@ -4,9 +4,11 @@ Everything a dataset needs is computed: controller, distances, colours, contacts
 labels, dynamic obstacles, and the on-device resampling. The streaming rows run
 ``generate_batch`` (one Zarr store per element, written by worker processes while the
 device computes the next chunk) against the raw rollout rate of the same batch and
-chunk length; their rate is the steady state over the chunks after the first (the first
-carries the compilation and the stores' creation), the time the last chunk's writes
-take after it is given separately. Prints one table, measured in one run:
+chunk length; their rate is the steady state, from the hand-over of the third chunk to
+that of the last (the first chunks carry the compilation and the stores' creation: chunk
+1 is computed while the workers still create the stores, so it and chunk 2 reach the
+writers early and would count the device's idle wait as streaming), and the time the
+last chunk's writes take after it is given separately. Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
                             [--steps 500] [--stream-batch 4096] [--stream-chunk 10000]
@@ -83,9 +85,9 @@ def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
 
 
 def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str) -> tuple[float, float]:
-    """(env-steps/s, tail s) of ``generate_batch`` to disk: the rate at which chunks after the
-    first are handed to the writers (the pipeline's steady state: each hand-over waits for
-    the device's chunk and for the writers' previous one), and the seconds from the last
+    """(env-steps/s, tail s) of ``generate_batch`` to disk: the rate at which chunks from the
+    third on are handed to the writers (the pipeline's steady state: each hand-over waits
+    for the device's chunk and for the writers' previous one), and the seconds from the last
     hand-over to the end (that chunk's writes and the stores' finishing, once per run)."""
     config = RolloutConfig(world=world_name, steps=chunk * chunks, chunk_steps=chunk, full_rate=False)
     out = tempfile.mkdtemp(dir=root)
@@ -96,7 +98,7 @@ def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str)
         end = time.perf_counter()
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    return batch * chunk * (chunks - 1) / (marks[-1] - marks[0]), end - marks[-1]
+    return batch * chunk * (chunks - 3) / (marks[-1] - marks[2]), end - marks[-1]
 
 
 def main() -> None:
@@ -108,12 +110,15 @@ def main() -> None:
     parser.add_argument("--stream-batch", type=int, nargs="*", default=[4096],
                         help="batch sizes of the streaming rows (none: skip them)")
     parser.add_argument("--stream-chunk", type=int, default=10_000, help="steps per streamed chunk")
-    parser.add_argument("--stream-chunks", type=int, default=4, help="chunks per streamed run (>= 2)")
+    parser.add_argument("--stream-chunks", type=int, default=4, help="chunks per streamed run (>= 4)")
     parser.add_argument("--stream-dir", default=tempfile.gettempdir(), help="where streamed stores go")
     parser.add_argument("--nondeterministic", action="store_true",
                         help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
     parser.add_argument("--out")
     args = parser.parse_args()
+    if args.stream_batch and args.stream_chunks < 4:
+        parser.error(f"--stream-chunks = {args.stream_chunks}: needs at least 4 (the steady state "
+                     "is timed from the third chunk's hand-over)")
     if not args.nondeterministic:
         deterministic_gpu()
     cores = os.cpu_count() or 1
