@@ -39,6 +39,21 @@ MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
 CARRY_FIELDS = ("qpos", "qvel", "act", "mocap_pos", "mocap_quat", "qacc_warmstart", "sensordata", "time")
 
 
+def put(x, index: np.ndarray, value):
+    """``x.at[index].set(value)`` for a static, duplicate-free ``index``. Where the index is
+    a contiguous range (the robot's qpos, dofs and actuators and the mocap bodies are) the
+    result is concatenated from slices, so no scatter reaches XLA, vmapped or not (under
+    the deterministic-ops flag a GPU scatter may take its slow deterministic form); else a
+    scatter marked unique, which needs no such form."""
+    index = np.asarray(index)
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        lo, hi = int(index[0]), int(index[0]) + len(index)
+        return jnp.concatenate([x[:lo], jnp.asarray(value, x.dtype), x[hi:]])
+    if len(np.unique(index)) != len(index):
+        raise ValueError(f"index {index.tolist()}: has duplicates")
+    return x.at[index].set(value, unique_indices=True)
+
+
 def batch_sharding(batch: int):
     """A sharding of a leading batch axis over all devices, or None (one device, or a batch
     the devices do not divide)."""
@@ -135,15 +150,15 @@ class MjxRollout:
         if self.points.shape[0]:
             moved = kidnap >= 0
             xy = jnp.where(moved, self.points[jnp.maximum(kidnap, 0)], qpos[ids.qpos_adr[:2]])
-            qpos = qpos.at[ids.qpos_adr[:2]].set(xy)
+            qpos = put(qpos, ids.qpos_adr[:2], xy)
             state = state._replace(prev_xy=jnp.where(moved, xy, state.prev_xy))
         pose = qpos[ids.qpos_adr]
         state, target_mocap, obstacle_mocap = A.world_step(jnp, p, state, pose[:2], n_blink)
         mocap = data.mocap_pos
         if len(ids.target_mocap):
-            mocap = mocap.at[ids.target_mocap].set(target_mocap)
+            mocap = put(mocap, ids.target_mocap, target_mocap)
         if self.n_obstacles:
-            mocap = mocap.at[ids.obstacle_mocap].set(obstacle_mocap)
+            mocap = put(mocap, ids.obstacle_mocap, obstacle_mocap)
         data = mjx.kinematics(m, data.replace(qpos=qpos, mocap_pos=mocap))
         direction = pose[2] + p.ray_angles
         vec = jnp.stack([jnp.cos(direction), jnp.sin(direction), jnp.zeros_like(direction)], axis=-1)
@@ -153,8 +168,7 @@ class MjxRollout:
         state, qvel, wheels, record = A.agent_step(jnp, p, self.config.controller, state, pose, dist,
                                                    geom, touch, n_dist, n_wander, obstacle_mocap,
                                                    None if scripted is None else scripted)
-        data = data.replace(qvel=data.qvel.at[ids.dof_adr].set(qvel),
-                            ctrl=data.ctrl.at[ids.wheel_act].set(wheels))
+        data = data.replace(qvel=put(data.qvel, ids.dof_adr, qvel), ctrl=put(data.ctrl, ids.wheel_act, wheels))
         data = mjx.step(m, data)
         return (data, state), (record, ~healthy)
 

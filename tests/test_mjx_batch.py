@@ -1,5 +1,6 @@
 """MJX batches: the physics guard resets a broken element and only it; a batch killed
-between commits resumes to stores byte-identical to an unbroken run."""
+between commits resumes to stores byte-identical to an unbroken run; the step's index
+updates are ``.at[].set`` without a scatter."""
 
 import hashlib
 from pathlib import Path
@@ -9,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sim.backend_mjx import MjxRollout
+from sim.backend_mjx import MjxRollout, put
 from sim.config import RolloutConfig
 from sim.dataset import open_dataset
 from sim.generate import generate_batch, store_name
@@ -21,6 +22,25 @@ CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
 def digest(path: Path) -> dict:
     return {str(f.relative_to(path)): hashlib.sha256(f.read_bytes()).hexdigest()
             for f in sorted(path.rglob("*")) if f.is_file()}
+
+
+@pytest.mark.parametrize("index", [[0, 1], [1, 2, 3], [4], [0, 2], [3, 1], []])
+def test_put_is_at_set(index):
+    x = jnp.arange(5 * 2, dtype=jnp.float32).reshape(5, 2)
+    value = -jnp.ones((len(index), 2), jnp.float32) * (1 + jnp.arange(len(index)))[:, None]
+    index = np.array(index, dtype=int)
+    expected = x.at[index].set(value)
+    np.testing.assert_array_equal(put(x, index, value), expected)
+    batched = jax.vmap(lambda x: put(x, index, value))
+    np.testing.assert_array_equal(batched(jnp.stack([x, 2 * x])), jnp.stack([expected, (2 * x).at[index].set(value)]))
+    lowered = jax.jit(batched).lower(jnp.stack([x, x])).as_text()
+    contiguous = len(index) == 0 or np.array_equal(index, np.arange(index[0], index[0] + len(index)))
+    assert ("scatter" in lowered) == (not contiguous)
+
+
+def test_put_refuses_duplicates():
+    with pytest.raises(ValueError, match=r"index \[1, 1\]"):
+        put(jnp.zeros(3), np.array([1, 1]), jnp.ones(2))
 
 
 def test_guard_resets_only_the_broken_element(worlds):
