@@ -12,7 +12,7 @@ last chunk's writes take after it is given separately. Prints one table, measure
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
                             [--steps 500] [--stream-batch 4096] [--stream-chunk 10000]
-                            [--stream-chunks 4] [--out bench/results/rollout-<card>.md]
+                            [--stream-chunks 5] [--out bench/results/rollout-<card>.md]
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ def main() -> None:
     parser.add_argument("--stream-batch", type=int, nargs="*", default=[4096],
                         help="batch sizes of the streaming rows (none: skip them)")
     parser.add_argument("--stream-chunk", type=int, default=10_000, help="steps per streamed chunk")
-    parser.add_argument("--stream-chunks", type=int, default=4, help="chunks per streamed run (>= 4)")
+    parser.add_argument("--stream-chunks", type=int, default=5, help="chunks per streamed run (>= 4)")
     parser.add_argument("--stream-dir", default=tempfile.gettempdir(), help="where streamed stores go")
     parser.add_argument("--nondeterministic", action="store_true",
                         help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
