@@ -46,7 +46,9 @@ def put(x, index: np.ndarray, value):
     the deterministic-ops flag a GPU scatter may take its slow deterministic form); else a
     scatter marked unique, which needs no such form."""
     index = np.asarray(index)
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+    if not len(index):
+        return x
+    if np.array_equal(index, np.arange(index[0], index[0] + len(index))):
         lo, hi = int(index[0]), int(index[0]) + len(index)
         return jnp.concatenate([x[:lo], jnp.asarray(value, x.dtype), x[hi:]])
     if len(np.unique(index)) != len(index):
