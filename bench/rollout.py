@@ -101,6 +101,17 @@ def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str)
     return batch * chunk * (chunks - 3) / (marks[-1] - marks[2]), end - marks[-1]
 
 
+def parse_with_kernels(parser: argparse.ArgumentParser) -> argparse.Namespace:
+    """Adds ``--nondeterministic``, parses, and turns on XLA's deterministic GPU kernels
+    unless it was given (the MJX benchmarks run as ``rcnav generate`` does)."""
+    parser.add_argument("--nondeterministic", action="store_true",
+                        help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
+    args = parser.parse_args()
+    if not args.nondeterministic:
+        deterministic_gpu()
+    return args
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--worlds", nargs="*", default=["maze64", "maze64_moving"])
@@ -112,15 +123,11 @@ def main() -> None:
     parser.add_argument("--stream-chunk", type=int, default=10_000, help="steps per streamed chunk")
     parser.add_argument("--stream-chunks", type=int, default=5, help="chunks per streamed run (>= 4)")
     parser.add_argument("--stream-dir", default=tempfile.gettempdir(), help="where streamed stores go")
-    parser.add_argument("--nondeterministic", action="store_true",
-                        help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
     parser.add_argument("--out")
-    args = parser.parse_args()
+    args = parse_with_kernels(parser)
     if args.stream_batch and args.stream_chunks < 4:
         parser.error(f"--stream-chunks = {args.stream_chunks}: needs at least 4 (the steady state "
                      "is timed from the third chunk's hand-over)")
-    if not args.nondeterministic:
-        deterministic_gpu()
     cores = os.cpu_count() or 1
     device = jax.devices()[0].device_kind
     rows = []

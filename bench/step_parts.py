@@ -40,11 +40,10 @@ from mjcf import constants as C
 from sim import agent as A
 from sim.backend_mjx import MjxRollout
 from sim.config import RolloutConfig
-from sim.determinism import deterministic_gpu
 from sim.mjx_import import load_mjx
 from sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
-from rollout import time_chunks  # noqa: E402  (the same measurement as bench/rollout.py)
+from rollout import parse_with_kernels, time_chunks  # noqa: E402  (the same measurement as bench/rollout.py)
 
 
 def timed(fn, carry, steps: int) -> float:
@@ -138,12 +137,8 @@ def main() -> None:
     parser.add_argument("--world", default="maze64")
     parser.add_argument("--batches", nargs="*", type=int, default=[16384, 65536])
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--nondeterministic", action="store_true",
-                        help="without XLA's deterministic GPU kernels (rcnav generate uses them)")
     parser.add_argument("--out")
-    args = parser.parse_args()
-    if not args.nondeterministic:
-        deterministic_gpu()
+    args = parse_with_kernels(parser)
     device = jax.devices()[0].device_kind
     lines = [f"Parts of one MJX step, {args.world}, {device}, jax {jax.__version__}, scans of "
              f"{args.steps} steps; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}", "", "| part | batch | ns per env-step | env-steps/s |",
