@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
 # rcnav set-up and entry points. Usage:
-#   ./run.sh main   install, then run the main job (the default experiment) into runs/main/
-#   ./run.sh test   install, then run the whole test suite
-# Installs into ./.venv (Python >= 3.11) and, when missing, Debian's libosmesa6 for
-# off-screen rendering (through apt-get as root, or sudo).
+#   ./run.sh main          install, then run the main job (the default experiment) into runs/main/
+#   ./run.sh test [ARGS]   install, then run the whole test suite (pytest ARGS, e.g. -m fast)
+#   ./run.sh test-latest   the suite in .venv-latest against the newest versions pyproject.toml
+#                          allows, not the lock (to try a refresh; not what CI runs)
+#   ./run.sh lock          refresh requirements/lock-py3XX.txt (tools/lock.sh), then run ./run.sh test
+# Installs into ./.venv (Python >= 3.11) with the exact versions of requirements/lock-py3XX.txt
+# (the lock of the running Python) and, when missing, Debian's libosmesa6 for off-screen
+# rendering (through apt-get as root, or sudo).
 set -euo pipefail
 cd "$(dirname "$0")"
 PY=${PYTHON:-python3}
+PIP=(-m pip install -q --disable-pip-version-check)
 
-install() {
+osmesa() {
   if ! ldconfig -p 2>/dev/null | grep -q libOSMesa; then
     if [ "$(id -u)" = 0 ]; then APT="apt-get"; elif command -v sudo >/dev/null; then APT="sudo apt-get"; else APT=""; fi
     if [ -n "$APT" ]; then
@@ -19,8 +24,34 @@ install() {
       echo "warning: libosmesa6 is missing and apt-get is not available; rendering will use EGL" >&2
     fi
   fi
+}
+
+install() {          # the locked environment in .venv
+  osmesa
+  local lock stamp constraint=()
+  lock=$("$PY" -c 'import sys; print("requirements/lock-py%d%d.txt" % sys.version_info[:2])')
+  if [ -f "$lock" ]; then
+    constraint=(-c "$lock")
+    stamp=$(sha256sum "$lock" | cut -c1-16)
+  else
+    echo "warning: no $lock for $("$PY" -V 2>&1); resolving pyproject.toml's ranges instead" >&2
+    stamp=unlocked
+  fi
+  # a venv installed from another lock is made anew: upgrading mujoco in place can break it
+  if [ -x .venv/bin/python ] && [ "$(cat .venv/rcnav-lock 2>/dev/null)" != "$stamp" ]; then
+    echo "the lock changed: making .venv anew"
+    rm -rf .venv
+  fi
   if [ ! -x .venv/bin/python ]; then "$PY" -m venv .venv; fi
-  .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[test]"
+  .venv/bin/python "${PIP[@]}" "${constraint[@]}" -e ".[test]"
+  echo "$stamp" > .venv/rcnav-lock
+}
+
+install_latest() {   # the newest allowed versions in .venv-latest
+  osmesa
+  if [ ! -x .venv-latest/bin/python ]; then "$PY" -m venv .venv-latest; fi
+  .venv-latest/bin/python "${PIP[@]}" --upgrade --upgrade-strategy eager -e ".[test]"
+  .venv-latest/bin/python -m pip freeze --exclude-editable | grep -iE '^(mujoco|jax|numpy|zarr)'
 }
 
 main_job() {
@@ -33,5 +64,7 @@ main_job() {
 case "${1:-}" in
   main) install; main_job ;;
   test) install; shift; exec .venv/bin/python -m pytest "$@" ;;
-  *) echo "usage: $0 {main|test} [pytest args]" >&2; exit 2 ;;
+  test-latest) install_latest; shift; exec .venv-latest/bin/python -m pytest "$@" ;;
+  lock) tools/lock.sh; install; exec .venv/bin/python -m pytest ;;
+  *) echo "usage: $0 {main|test|test-latest|lock} [pytest args]" >&2; exit 2 ;;
 esac

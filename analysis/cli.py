@@ -361,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     from mjcf.spec import SpecError
     from sim.backend_c import PhysicsError
     from sim.config import ConfigError
+    from sim.mjx_import import MjxVersionError
     from sim.store import StoreError
     from analysis.import_data import ImportError_
     from analysis.train import TrainError
@@ -368,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.run(args)
     except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_,
-            RenderError) as exc:
+            RenderError, MjxVersionError) as exc:
         print(f"rcnav: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:       # the system refused something (a full disk, a permission)

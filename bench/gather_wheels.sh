@@ -1,17 +1,34 @@
 #!/usr/bin/env bash
 # Gathers the CPython 3.12 wheels that a GPU machine without a package index needs to run
 # rcnav's MJX backend and benchmarks (it has numpy, scipy and jax with CUDA already).
-# Usage: bench/gather_wheels.sh [DIR=.whl]; then on the machine:
+# Usage (from the repository root): bench/gather_wheels.sh [DIR=.whl]; then on the machine:
 #   python3 -m pip install -q --no-index --no-deps --target /tmp/site DIR/*.whl && export PYTHONPATH=/tmp/site:$PWD
 set -euo pipefail
 dir=${1:-.whl}
 mkdir -p "$dir"
-pkgs=(
-  mujoco==4.0.1 mujoco-core==4.0.1 mujoco-mjx==3.17.0 glfw pyopengl absl-py etils trimesh
-  zarr==3.1.6 numcodecs==0.16.6 donfig pyyaml google-crc32c crc32c typing-extensions packaging
-  dm-control==1.0.52 dm-env dm-tree attrs wrapt labmaze lxml protobuf pyparsing tqdm
+# the versions are requirements/lock-py312.txt's: the lock of the same pyproject ranges as CI's
+# (lock-py311.txt) resolved for CPython 3.12, so the GPU machine runs the tested mujoco pair
+lock=requirements/lock-py312.txt
+names=(
+  mujoco mujoco-core mujoco-mjx glfw pyopengl absl-py etils trimesh fsspec zipp
+  zarr numcodecs donfig msgspec pyyaml google-crc32c crc32c typing-extensions packaging
+  dm-control dm-env dm-tree attrs wrapt labmaze lxml protobuf pyparsing tqdm
   requests urllib3 idna charset-normalizer certifi
 )
+pkgs=()
+for name in "${names[@]}"; do
+  # pip freeze spells names as the packages do (dm_control, PyYAML): compare normalised
+  pin=$(python3 - "$lock" "$name" <<'PY'
+import re, sys
+norm = lambda n: re.sub(r"[-_.]+", "-", n).lower()
+for line in open(sys.argv[1]):
+    if "==" in line and norm(line.split("==")[0]) == norm(sys.argv[2]):
+        print(line.strip()); break
+PY
+)
+  [ -n "$pin" ] || { echo "gather_wheels: $name is not in $lock" >&2; exit 1; }
+  pkgs+=("$pin")
+done
 plat=()
 for n in 17 24 27 28 31 34 35; do plat+=(--platform "manylinux_2_${n}_x86_64"); done
 python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 --implementation cp \

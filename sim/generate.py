@@ -15,6 +15,7 @@ from tqdm import tqdm
 from .backend_c import rollout_c
 from .batch_store import BatchStoreWriter
 from .config import ConfigError, RolloutConfig
+from .mjx_import import load_mjx
 from .processes import cpu_process_pool
 from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
@@ -119,6 +120,8 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
         backend = default_backend(batch)
     if backend not in ("c", "mjx"):
         raise ValueError(f"backend = {backend!r}: must be 'c', 'mjx' or 'auto'")
+    if backend == "mjx":
+        load_mjx()        # a mismatched mujoco / mujoco-mjx pair stops here, before any output
     world = make_world(config.world, config.resample_factor)
     config.validate(len(world.spec.location_points))
     out_dir = Path(out_dir)

@@ -45,6 +45,12 @@ SCHEMA_VERSION = 2         # 2: every chunk has a file, even one of fill values 
 # fill values; writing every chunk makes a missing chunk file detectable as corruption.
 ARRAY_CONFIG = {"write_empty_chunks": True}
 
+
+def chunk_shape(rows: int, shape: tuple[int, ...]) -> tuple[int, ...]:
+    """Chunks of ``rows`` time steps over the whole of the trailing dimensions; an empty
+    trailing dimension (a world without obstacles) gets chunks of 1 (zarr >= 3.4 refuses 0)."""
+    return (rows,) + tuple(max(1, n) for n in shape[1:])
+
 # name: (dtype at full rate, dtype resampled, dimension names after "time")
 ARRAYS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "inputs": ("", "float32", ("input",)),
@@ -173,7 +179,7 @@ class StoreWriter:
                     continue
                 shape = (length,) + tuple(dims[d] for d in extra)
                 self.arrays[group_name, name] = group.create_array(
-                    name, shape=shape, chunks=(chunk,) + shape[1:], dtype=dtype,
+                    name, shape=shape, chunks=chunk_shape(chunk, shape), dtype=dtype,
                     fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
                     dimension_names=("time",) + extra, config=ARRAY_CONFIG)
         self.committed = 0
@@ -341,7 +347,7 @@ def write_label_store(path: str | Path, inputs: np.ndarray, labels: dict[str, np
     arrays = {"inputs": np.asarray(inputs, np.float32), **{k: v for k, v in labels.items()}}
     for name, data in arrays.items():
         dtype = ARRAYS[name][1]
-        group.create_array(name, shape=data.shape, chunks=(chunk,) + data.shape[1:], dtype=dtype,
+        group.create_array(name, shape=data.shape, chunks=chunk_shape(chunk, data.shape), dtype=dtype,
                            fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
                            dimension_names=("time",) + ARRAYS[name][2], config=ARRAY_CONFIG)[:] = data.astype(dtype)
     _write_json_atomic(tmp / MARKER, {"committed_steps": n, "steps": n, "chunk_steps": n, "complete": True,

@@ -21,3 +21,9 @@ def worlds():
             cache[name] = make_world(name)
         return cache[name]
     return get
+
+
+def pytest_collection_modifyitems(config, items):
+    """The check of the mujoco / mujoco-mjx pair runs first: a broken pair fails in
+    seconds, before the long MJX tests."""
+    items.sort(key=lambda item: item.module.__name__ != "test_mjx_pair")

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 
 def digest(path: Path) -> dict:
     return {str(f.relative_to(path)): hashlib.sha256(f.read_bytes()).hexdigest()

@@ -27,6 +27,8 @@ from sim.config import RolloutConfig
 from sim.dataset import open_dataset
 from sim.store import MARKER, StoreError, StoreWriteError, StoreWriter
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 GEN = ["generate", "--world", "corridor_blink", "--steps", "4000", "--chunk-steps", "1000", "--seed", "3",
        "--quiet"]
 
@@ -258,6 +260,7 @@ KILLED_BATCH = """
 import sys
 from sim.config import RolloutConfig
 from sim.generate import generate_batch
+
 if __name__ == "__main__":        # the writers are spawned processes: they import this file
     cfg = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=200, seed=5)
     generate_batch(cfg, sys.argv[1], 2, backend="mjx", progress=False, writers=2)

@@ -16,6 +16,8 @@ from sim.dataset import open_dataset
 from sim.generate import generate_batch, store_name
 from sim.store import StoreExistsError, StoreWriter
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
 
 

@@ -19,6 +19,8 @@ from sim.config import RolloutConfig
 from sim.dataset import open_dataset
 from sim.generate import generate_batch, store_name
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 STEPS = 500
 
 

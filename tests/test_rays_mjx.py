@@ -21,6 +21,8 @@ from sim.mjx_import import load_mjx
 from sim.rays_mjx import CELL, RayCandidates, cast, world_regions
 from sim.world import make_world
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 POSES = 600
 
 

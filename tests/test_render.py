@@ -7,6 +7,8 @@ import pytest
 
 from analysis.cli import main
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory):

@@ -12,6 +12,8 @@ import pytest
 from analysis.experiments import EXPERIMENTS, KidnapTest, Scale
 from analysis.reproduce import dataset_path, reproduce
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 TINY = Scale(steps_factor=0.0, seeds=2, neurons=20,
              kidnap=KidnapTest(trajectories=1, steps=6000, every=2000))
 

@@ -16,6 +16,8 @@ from sim.config import RolloutConfig
 from sim.generate import generate
 from sim.store import MARKER, StoreExistsError
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 ARGS = ["--world", "corridor_blink", "--steps", "8000", "--chunk-steps", "1000", "--seed", "7", "--quiet"]
 
 

@@ -11,6 +11,8 @@ from scipy.io import savemat
 
 from analysis.cli import main
 
+pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+
 
 def arrays(n=240, n_in=5, seed=0):
     rng = np.random.default_rng(seed)

@@ -10,6 +10,7 @@ from mjcf import constants as C
 from sim.mjx_import import load_mjx
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", mjcf.world_names())
 def test_compiles_in_mujoco_and_mjx(name):
     spec = mjcf.load_world(name)
