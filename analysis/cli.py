@@ -157,17 +157,27 @@ def cmd_train(args) -> int:
 
     data = load_task_data(args.data, config.task)
     n = len(data.classes)
-    passes = 1 if n <= config.chunk else 2
+    passes = 1 if n <= config.chunk or config.readout == "nested" else 2
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
-        grid, confusion, reject, predictions = train(data, config, progress=bar.update)
-    summary = write_results(out, args.data, config, grid, confusion, reject, predictions)
+        result = train(data, config, progress=bar.update)
+    summary = write_results(out, args.data, config, result)
+    nested = config.readout == "nested"
     for row in summary:
         point = ", ".join(f"{k}={row[k]:g}" for k in ("spectral_radius", "input_scaling", "leak_rate",
-                                                     "bias_input", "ridge"))
-        print(f"{point}: train error {row['train_error_mean']:.4f} +- {row['train_error_std']:.4f}, "
-              f"test error {row['test_error_mean']:.4f} +- {row['test_error_std']:.4f}")
-    print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz, predictions.npz")
+                                                     "bias_input") + (() if nested else ("ridge",)))
+        print(f"{point}: {'selected readout: ' if nested else ''}train error {row['train_error_mean']:.4f} "
+              f"+- {row['train_error_std']:.4f}, test error {row['test_error_mean']:.4f} +- "
+              f"{row['test_error_std']:.4f}")
+        if nested:
+            print(f"{' ' * len(point)}  paper's readout:   train error {row['paper_train_error_mean']:.4f} +- "
+                  f"{row['paper_train_error_std']:.4f}, test error {row['paper_test_error_mean']:.4f} +- "
+                  f"{row['paper_test_error_std']:.4f}")
+    if nested:
+        ridges = sorted({r["ridge"] for r in result.selection})
+        print(f"chosen on the training folds: ridge in {ridges} (selection.csv)")
+    print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz, predictions.npz"
+          + (", selection.csv" if nested else ""))
     return 0
 
 
@@ -284,8 +294,17 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--neurons", type=_positive_int, help="reservoir size (default 400)")
     for name in ("spectral-radius", "input-scaling", "leak-rate", "bias-input", "ridge"):
         t.add_argument(f"--{name}", dest=name.replace("-", "_"), type=_floats,
-                       help="value or comma-separated grid (default: the paper's)")
-    t.add_argument("--chunk", type=_positive_int, help="samples harvested at once (default 4096)")
+                       help="value or comma-separated grid (default: the paper's)" + (
+                           "; with the nested readout, the ridges it chooses from (default 0,1e-6..1)"
+                           if name == "ridge" else ""))
+    t.add_argument("--readout", choices=("nested", "paper"),
+                   help="nested (default): ridge and event decision chosen by nested cross-validation on "
+                        "the training folds, the paper's readout beside it; paper: the paper's exact method")
+    t.add_argument("--inner-folds", dest="inner_folds", type=_positive_int,
+                   help="nested: inner folds per outer fold, at least (default 5)")
+    t.add_argument("--washout", type=_nonneg_int,
+                   help="nested: samples after each sub-block boundary kept out of fits (default 5)")
+    t.add_argument("--chunk", type=_positive_int, help="samples harvested at once (default 4096; paper readout)")
     t.add_argument("--out", required=True, help="output folder")
     t.add_argument("--overwrite", action="store_true", default=False)
     t.add_argument("--quiet", action="store_true", default=False, help="no progress bar")
@@ -348,8 +367,25 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+def _one_line_warnings() -> None:
+    """rcnav's own warnings (an underdetermined readout) as one line ``rcnav: warning: ...``."""
+    import warnings
+
+    from reservoir.readout import UnderdeterminedWarning
+
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, UnderdeterminedWarning):
+            print(f"rcnav: warning: {message}", file=file or sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+    warnings.showwarning = show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    _one_line_warnings()
     from analysis.render import RenderError, select_gl
 
     if args.command == "render" or getattr(args, "videos", False):   # a clear error before any work

@@ -17,12 +17,6 @@ from .world_plot import draw_world  # noqa: E402
 WINDOW = 300     # resampled steps shown in the event plots
 
 
-def _fisher_target(classes: np.ndarray, cls: int) -> np.ndarray:
-    pos = classes == cls
-    n, n_plus = len(classes), max(int(pos.sum()), 1)
-    return np.where(pos, n / n_plus, -n / max(n - n_plus, 1))
-
-
 def figure3(results, path: Path) -> Path:
     events = [r for r in results if r.experiment.task == "events"]
     fig, axes = plt.subplots(len(events), 2, figsize=(12, 3.2 * len(events)), squeeze=False)
@@ -44,7 +38,8 @@ def figure3(results, path: Path) -> Path:
         ax.legend(fontsize=7, loc="upper right")
         ax = row[1]
         ax.plot(t, d["outputs"][t, 0], "-", color="k", lw=1.5, label="output neuron, event 1")
-        ax.plot(t, _fisher_target(d["classes"], 1)[t], "--", color="tab:orange", lw=1, label="desired (fisher)")
+        ax.plot(t, np.where(d["classes"] == 1, 1.0, -1.0)[t], "--", color="tab:orange", lw=1,
+                label="desired (+-1, the selected readout's targets)")
         ax.set_xlabel("resampled time step")
         ax.set_title(f"exp. {r.experiment.id}: event-1 output against its target", fontsize=9)
         ax.legend(fontsize=7, loc="upper right")

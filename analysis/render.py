@@ -246,9 +246,14 @@ class Replay:
     def _event_bars(self, frame, outputs):
         import cv2
         h = self.config.height
+        # bars scaled to the sequence's outputs: +-1 targets (rcnav's readout) and fisher targets
+        # (the paper's, up to ~15) both fill about 60 pixels
+        if getattr(self, "_bar_scale", None) is None:
+            self._bar_scale = 60.0 / max(float(np.percentile(np.abs(self.outputs), 99)), 1e-6)
+        scale = self._bar_scale
         for k, v in enumerate(outputs):
             x0 = 10 + 28 * k
-            top = int(h - 20 - max(min(v, 15.0), -15.0) * 4)
+            top = int(h - 20 - max(min(v * scale, 60.0), -60.0))
             cv2.rectangle(frame, (x0, min(top, h - 20)), (x0 + 18, max(top, h - 20)),
                           (200, 40, 40) if v > 0 else (120, 120, 120), -1)
             cv2.putText(frame, f"E{k + 1}", (x0, h - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1)

@@ -30,13 +30,31 @@ DEVIATIONS = [
     "Fisher relabelling: class counts of each fold's training samples; a line with no positive "
     "samples keeps -1.",
     "Readout: least squares in float64 with a jitter of 1e-13 of the mean diagonal (1e-8 when that "
-    "factorisation fails); the paper gives no regularisation.",
+    "factorisation fails); the paper gives no regularisation. Both readouts are reported: the paper's "
+    "exact method, and rcnav's (+-1 targets; ridge from {0, 1e-6 .. 1} and, for events, the decision -- "
+    "no event below a threshold in {-0.8 .. 0.4}, or 'no event' as a class -- chosen by nested "
+    "cross-validation on the training folds: each outer fold cut into sub-blocks, at least 5 inner "
+    "folds per outer fold, 5 samples of washout after each sub-block boundary kept out of the fits).",
     "Kidnapping: repeated moves between locations 27 and 54 on fresh trajectories (the paper: once, "
     "54 to 27); the readout is trained on all of exp. 3's data; recovery counts resampled steps "
     "from the kidnapping to the first correct prediction.",
     "Distance-only ablation: the 17 distance inputs; the paper removes colour and actuator inputs "
     "and reports 'the same performance' without numbers.",
 ]
+
+
+READOUT_FINDINGS = (
+    "Why the paper's event rule fails here, and what the selected readout changes. Fisher "
+    "relabelling (eq. 4) maps each output's +-1 targets affinely, y -> a y + b, and least squares "
+    "with an unpenalised bias is linear in the targets, so each fisher output is exactly a o + b of "
+    "the +-1 output o (ridge included). 'No event when every output is negative' is therefore the "
+    "+-1 readout with a per-output threshold of 2 p - 1, p being that event's share of the training "
+    "samples (tests/test_nested.py checks both identities on random data). With events a few per "
+    "cent of the samples the threshold sits just above the no-event target -1, so the noise of the "
+    "outputs on no-event samples becomes false alarms (the false-alarm rates below). The paper does "
+    "not give the event duration or the sensor noise, on which this depends; they are as specified "
+    "in the world files (3 resampled samples, sigma 0.02), not tuned. The selected readout chooses "
+    "a threshold (or 'no event' as a class) and a ridge on the training folds alone.")
 
 
 def _pct(x) -> str:
@@ -47,41 +65,87 @@ def _mean_sd(a: np.ndarray) -> str:
     return f"{100 * np.nanmean(a):.1f} ± {100 * np.nanstd(a):.1f} %"
 
 
+def _stats(a: np.ndarray) -> tuple[float, float, float]:
+    """(mean, sd over reservoirs averaged over trajectories, sd over trajectories of the means)."""
+    return (float(np.nanmean(a)), float(np.nanmean(np.nanstd(a, axis=1))), float(np.nanstd(np.nanmean(a, axis=1))))
+
+
 def table1_rows(results) -> list[dict]:
+    """One row per experiment: both readouts (``paper_*``: the paper's exact method;
+    ``selected_*``: rcnav's nested selection), their memoryless baselines and the paper's figures."""
     rows = []
     for r in results:
         e = r.experiment
-        rows.append({
-            "experiment": e.id, "world": e.world, "task": e.task, "folds": e.folds, "samples": r.samples,
-            "train_error_mean": float(np.nanmean(r.train)), "train_error_sd": float(np.nanmean(np.nanstd(r.train, axis=1))),
-            "test_error_mean": float(np.nanmean(r.test)), "test_error_sd": float(np.nanmean(np.nanstd(r.test, axis=1))),
-            "test_error_sd_over_trajectories": float(np.nanstd(np.nanmean(r.test, axis=1))),
-            "paper_train_error": e.paper_train, "paper_test_error": e.paper_test,
-            "baseline_train_error_mean": float(np.nanmean(r.baseline_train)),
-            "baseline_test_error_mean": float(np.nanmean(r.baseline_test)),
-            "baseline_test_error_sd": float(np.nanmean(np.nanstd(r.baseline_test, axis=1))),
-            "no_event_error": r.no_event, "mean_distance_m": r.distance_m,
-        })
+        row = {"experiment": e.id, "world": e.world, "task": e.task, "folds": e.folds, "samples": r.samples,
+               "paper_figure_train_error": e.paper_train, "paper_figure_test_error": e.paper_test}
+        for readout, errors in r.errors.items():
+            for split, a in errors.items():
+                mean, sd, sd_traj = _stats(a)
+                row[f"{readout}_{split}_error_mean"] = mean
+                row[f"{readout}_{split}_error_sd"] = sd
+                if split == "test":
+                    row[f"{readout}_test_error_sd_over_trajectories"] = sd_traj
+        for readout, figs in r.detection.items():
+            row.update({f"{readout}_{k}": v for k, v in figs.items()})
+        row.update(no_event_error=r.no_event, mean_distance_m=r.distance_m, selection=r.selection)
+        rows.append(row)
     return rows
 
 
 def table1_markdown(rows: list[dict], trajectories: int, seeds: int) -> str:
-    lines = [f"Table 1 (reproduced): mean ± sd over {seeds} reservoirs"
-             + (f", mean over {trajectories} trajectories (sd over trajectories in the last column)"
-                if trajectories > 1 else ", one trajectory") + ".", "",
-             "| exp. | world | task | samples | train error | test error | paper train | paper test | "
-             "memoryless test error | 'no event' error | mean distance [m] | test sd over trajectories |",
-             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    def cell(r, key):
+        return f"{100 * r[key + '_mean']:.1f} ± {100 * r[key + '_sd']:.1f} %"
+
+    over = (f", mean over {trajectories} trajectories (sd over trajectories in the last columns)"
+            if trajectories > 1 else ", one trajectory")
+    lines = [f"Table 1 (reproduced): mean ± sd over {seeds} reservoirs{over}. *paper's readout*: the paper's "
+             "exact method (fisher targets, no regularisation, 'no event' when every output is negative); "
+             "*selected*: rcnav's readout (+-1 targets, ridge and event decision chosen by nested "
+             "cross-validation on the training folds). The memoryless baseline (spectral radius 0) goes "
+             "through each readout.", "",
+             "| exp. | world | task | samples | paper's figure: test (train) | paper's readout: test | train | "
+             "memoryless | selected: test | train | memoryless | 'no event' error | mean distance [m] | "
+             "test sd over trajectories (paper's / selected) |",
+             "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
+        sd_traj = (f"{_pct(r['paper_test_error_sd_over_trajectories'])} / "
+                   f"{_pct(r['selected_test_error_sd_over_trajectories'])}" if trajectories > 1 else "")
         lines.append(
             f"| {r['experiment']} | {r['world']} | {r['task']} | {r['samples']:,} | "
-            f"{100 * r['train_error_mean']:.1f} ± {100 * r['train_error_sd']:.1f} % | "
-            f"{100 * r['test_error_mean']:.1f} ± {100 * r['test_error_sd']:.1f} % | "
-            f"{_pct(r['paper_train_error'])} | {_pct(r['paper_test_error'])} | "
-            f"{100 * r['baseline_test_error_mean']:.1f} ± {100 * r['baseline_test_error_sd']:.1f} % | "
-            f"{_pct(r['no_event_error'])} | "
-            f"{'' if r['mean_distance_m'] is None else format(r['mean_distance_m'], '.3f')} | "
-            f"{_pct(r['test_error_sd_over_trajectories']) if trajectories > 1 else ''} |")
+            f"{_pct(r['paper_figure_test_error'])} ({_pct(r['paper_figure_train_error'])}) | "
+            f"{cell(r, 'paper_test_error')} | {cell(r, 'paper_train_error')} | {cell(r, 'paper_baseline_test_error')} | "
+            f"{cell(r, 'selected_test_error')} | {cell(r, 'selected_train_error')} | "
+            f"{cell(r, 'selected_baseline_test_error')} | {_pct(r['no_event_error'])} | "
+            f"{'' if r['mean_distance_m'] is None else format(r['mean_distance_m'], '.3f')} | {sd_traj} |")
+    return "\n".join(lines) + "\n"
+
+
+def detection_markdown(rows: list[dict]) -> str:
+    """Per-sample hit and false-alarm rates and the event-level figures of both readouts."""
+    lines = ["Event detection (test, mean over reservoirs and trajectories): hit rate = event samples "
+             "predicted as their event; false alarms = no-event samples predicted as an event; an event "
+             "is detected when its class is predicted within one sample of its labelled run; false alarms "
+             "per traverse count predicted runs that touch no labelled run of their class, per corridor "
+             "traverse.", "",
+             "| exp. | readout | hit rate | false-alarm rate | events detected | false alarms per traverse |",
+             "|---:|---|---:|---:|---:|---:|"]
+    for r in rows:
+        for readout, label in (("paper", "paper's"), ("selected", "selected")):
+            if f"{readout}_hit_rate" not in r:
+                continue
+            lines.append(f"| {r['experiment']} | {label} | {_pct(r[f'{readout}_hit_rate'])} | "
+                         f"{_pct(r[f'{readout}_false_alarm_rate'])} | {_pct(r[f'{readout}_detected_fraction'])} | "
+                         f"{r[f'{readout}_false_alarms_per_traverse']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+def selection_markdown(rows: list[dict]) -> str:
+    lines = ["What the nested selection chose (share of the (reservoir, outer fold) choices at the paper's "
+             "spectral radius, over all trajectories):", "", "| exp. | ridges | decisions |", "|---:|---|---|"]
+    for r in rows:
+        ridges = ", ".join(f"{k.split()[1]}: {v:.0%}" for k, v in r["selection"].items() if k.startswith("ridge"))
+        decisions = ", ".join(f"{k}: {v:.0%}" for k, v in r["selection"].items() if not k.startswith("ridge"))
+        lines.append(f"| {r['experiment']} | {ridges} | {decisions} |")
     return "\n".join(lines) + "\n"
 
 
@@ -98,11 +162,14 @@ def ablation_markdown(rows: list[dict]) -> str:
 def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
     out = []
     for r in rows:
-        out.append((f"exp. {r['experiment']} test error <= paper ({_pct(r['paper_test_error'])})",
-                    r["test_error_mean"] <= r["paper_test_error"], _pct(r["test_error_mean"])))
-        factor = r["baseline_test_error_mean"] / max(r["test_error_mean"], 1e-12)
-        out.append((f"exp. {r['experiment']} memoryless error >= {PAPER_TARGETS['baseline_factor']:g}x reservoir's",
-                    factor >= PAPER_TARGETS["baseline_factor"], f"{factor:.1f}x"))
+        paper = r["paper_figure_test_error"]
+        for readout, label in (("selected", "selected readout"), ("paper", "paper's readout")):
+            mean = r[f"{readout}_test_error_mean"]
+            out.append((f"exp. {r['experiment']} test error ({label}) <= paper ({_pct(paper)})", mean <= paper,
+                        _pct(mean)))
+        factor = r["selected_baseline_test_error_mean"] / max(r["selected_test_error_mean"], 1e-12)
+        out.append((f"exp. {r['experiment']} memoryless error >= {PAPER_TARGETS['baseline_factor']:g}x reservoir's "
+                    "(selected readout)", factor >= PAPER_TARGETS["baseline_factor"], f"{factor:.1f}x"))
     med = kidnap["median"]
     out.append((f"median kidnapping recovery <= {PAPER_TARGETS['kidnap_median_steps']} resampled steps",
                 med is not None and med <= PAPER_TARGETS["kidnap_median_steps"], f"{med}"))
@@ -128,6 +195,7 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
              "neurons per experiment, "
              f"{trajectories} trajectory seed(s) per experiment.", "",
              "## Table 1", "", table1_markdown(rows, trajectories, seeds),
+             "## Readouts", "", READOUT_FINDINGS, "", detection_markdown(rows), selection_markdown(rows),
              "## Targets", "", "| target | met | measured |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else '**no**'} | {value} |" for name, ok, value in checks]
     lines += ["", "## Figures", "",

@@ -27,17 +27,29 @@ PAPER_RADIUS, BASELINE_RADIUS = 0.95, 0.0
 VIDEO_FRAMES = 600          # per video: 20 s at 30 frames/s, a frame per resampled step
 
 
+READOUTS = ("paper", "selected")     # the paper's exact readout; rcnav's nested-selected one
+
+
 @dataclasses.dataclass
 class ExperimentResult:
     experiment: Experiment
     samples: int
-    train: np.ndarray          # (trajectories, seeds) pooled train error, reservoir
-    test: np.ndarray           # (trajectories, seeds) pooled test error, reservoir
-    baseline_test: np.ndarray  # (trajectories, seeds) memoryless baseline
-    baseline_train: np.ndarray
+    # errors[readout][split]: (trajectories, seeds) pooled errors; split in train, test,
+    # baseline_train, baseline_test (the memoryless baseline through the same readout)
+    errors: dict
     no_event: float | None     # error of always answering "no event" (events)
-    distance_m: float | None   # mean distance predicted point - true position [m] (location)
+    detection: dict            # events: [readout] -> hit / false-alarm rates, event-level figures
+    distance_m: float | None   # mean distance predicted point - true position [m] (selected, location)
+    selection: dict            # the chosen ridges and decisions: value -> share of (seed, fold) choices
     figure_data: dict          # what the figures of this experiment draw (trajectory 0, seed 0)
+
+    @property
+    def train(self) -> np.ndarray:
+        return self.errors["selected"]["train"]
+
+    @property
+    def test(self) -> np.ndarray:
+        return self.errors["selected"]["test"]
 
 
 def dataset_path(out: Path, world: str, steps: int, seed: int) -> Path:
@@ -116,67 +128,97 @@ def _task(e: Experiment, data) -> tuple:
     return R.Task(int(data.attrs["n_locations"]), reject=False), np.asarray(data["location"], np.int64)
 
 
+def _train(store: Path, e: Experiment, seeds: int, arch, key: int, columns=None, prediction_seeds: int = 1):
+    """``analysis.train.train`` (the nested readout and the paper's beside it) on one store,
+    at the paper's spectral radius and the memoryless baseline."""
+    from .train import TaskData, TrainConfig, load_task_data, train
+
+    data = load_task_data(store, e.task)
+    if columns is not None:
+        data = TaskData(data.inputs[:, columns], *data[1:])
+    config = TrainConfig(task=e.task, seeds=seeds, folds=e.folds, key=key, neurons=arch.n_neurons,
+                         spectral_radius=(PAPER_RADIUS, BASELINE_RADIUS), readout="nested")
+    return data, train(data, config, prediction_seeds=prediction_seeds)
+
+
+def _pooled(confusion: np.ndarray, reject: bool) -> dict:
+    from reservoir.metrics import rates
+    return rates(confusion.sum(axis=2), reject)          # each (H, S, 2)
+
+
 def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajectories: int, arch,
                    key: int = 0) -> ExperimentResult:
-    import jax
-
-    import reservoir as R
     from mjcf import load_world
-    from reservoir.metrics import rates
     from sim.dataset import open_dataset
 
-    grid = R.hyperparameter_grid(spectral_radius=[PAPER_RADIUS, BASELINE_RADIUS])
-    train, test, base_train, base_test, no_event, dist = [], [], [], [], [], []
-    figure = {}
+    from .event_metrics import mean_event_figures
+
+    errors = {r: {k: [] for k in ("train", "test", "baseline_train", "baseline_test")} for r in READOUTS}
+    no_event, dist, choices = [], [], {}
+    detection = {r: {"hit_rate": [], "false_alarm_rate": [], "detected_fraction": [],
+                     "false_alarms_per_traverse": []} for r in READOUTS}
+    figure, samples = {}, 0
     for t in range(trajectories):
-        data = open_dataset(dataset_path(out, e.world, scale.steps(e), t))
-        task, classes = _task(e, data)
-        inputs = np.asarray(data["inputs"], np.float32)
-        res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
-        confusion, readouts = R.cross_validate(res, grid, inputs, classes, task, e.folds)
-        pooled = rates(confusion.sum(axis=2), task.reject)
-        train.append(pooled["error"][0, :, 0])
-        test.append(pooled["error"][0, :, 1])
-        base_train.append(pooled["error"][1, :, 0])
-        base_test.append(pooled["error"][1, :, 1])
-        if task.reject:
-            no_event.append(float(np.nanmean(pooled["no_event_error"][0, :, 1])))
-        hyper = R.Hyperparameters(spectral_radius=PAPER_RADIUS)
-        outputs, predicted = R.cv_predictions(res, hyper, inputs, readouts[0], task, e.folds)
-        pose = np.asarray(data["pose"])
-        if not task.reject:
+        store = dataset_path(out, e.world, scale.steps(e), t)
+        data, result = _train(store, e, seeds, arch, key, prediction_seeds=seeds)
+        classes, reject, samples = data.classes, data.reject, len(data.classes)
+        for name, confusion in (("paper", result.paper_confusion), ("selected", result.confusion)):
+            pooled = _pooled(confusion, reject)
+            for split, col in (("train", 0), ("test", 1)):
+                errors[name][split].append(pooled["error"][0, :, col])
+                errors[name][f"baseline_{split}"].append(pooled["error"][1, :, col])
+            if reject:
+                detection[name]["hit_rate"].append(float(np.nanmean(pooled["hit_rate"][0, :, 1])))
+                detection[name]["false_alarm_rate"].append(float(np.nanmean(pooled["false_alarm_rate"][0, :, 1])))
+        if reject:
+            no_event.append(float(np.nanmean(_pooled(result.confusion, True)["no_event_error"][0, :, 1])))
+            for name, pred in (("paper", result.paper_predicted), ("selected", result.predictions["predicted"])):
+                figs = mean_event_figures(classes, pred)
+                detection[name]["detected_fraction"].append(figs["detected_fraction"])
+                detection[name]["false_alarms_per_traverse"].append(figs["false_alarms_per_traverse"])
+        for row in result.selection:
+            if row["spectral_radius"] == np.float32(PAPER_RADIUS):
+                for label in (f"ridge {row['ridge']:g}", _decision_label(row)):
+                    choices[label] = choices.get(label, 0) + 1
+        predicted, outputs = result.predictions["predicted"], result.predictions["outputs"]
+        pose = np.asarray(open_dataset(store)["pose"])
+        if not reject:
             points = np.asarray(load_world(e.world).location_points, np.float64)
             known = classes >= 0
             d = np.linalg.norm(points[predicted[:, known]] - pose[None, known, :2], axis=-1)
             dist.append(float(d.mean()))
         if t == 0:
+            import reservoir as R
+            task = R.Task(data.n_classes, reject)
             figure = {"classes": classes, "predicted": predicted[0], "outputs": outputs[0], "pose": pose,
                       "folds": e.folds, "task": task}
-    return ExperimentResult(e, len(classes), np.array(train), np.array(test), np.array(base_test),
-                            np.array(base_train), float(np.mean(no_event)) if no_event else None,
-                            float(np.mean(dist)) if dist else None, figure)
+    total = sum(v for k, v in choices.items() if k.startswith("ridge"))
+    return ExperimentResult(
+        e, samples, {r: {k: np.array(v) for k, v in d.items()} for r, d in errors.items()},
+        float(np.mean(no_event)) if no_event else None,
+        {r: {k: float(np.mean(v)) for k, v in d.items() if v} for r, d in detection.items()} if no_event else {},
+        float(np.mean(dist)) if dist else None,
+        {k: v / total for k, v in sorted(choices.items())}, figure)
+
+
+def _decision_label(row: dict) -> str:
+    if row["decision"] == "threshold":
+        return f"threshold {row['threshold']:g}"
+    return {"class": "no-event class", "wta": "winner-take-all"}[row["decision"]]
 
 
 def run_ablation(out: Path, scale: Scale, seeds: int, arch, full: dict[int, np.ndarray],
                  key: int = 0) -> list[dict]:
     """Distance-only inputs (17 instead of 35) on exp. 3-5, trajectory 0, beside ``full``:
-    the test errors (per seed) of all 35 inputs that ``run_experiment`` measured."""
-    import jax
-
-    import reservoir as R
-    from reservoir.metrics import rates
-    from sim.dataset import open_dataset
-
+    the test errors (per seed) of all 35 inputs that ``run_experiment`` measured (the
+    selected readout)."""
     rows = []
     for e in EXPERIMENTS:
         if e.id not in ABLATION_EXPERIMENTS:
             continue
-        data = open_dataset(dataset_path(out, e.world, scale.steps(e), 0))
-        task, classes = _task(e, data)
-        inputs = np.asarray(data["inputs"], np.float32)[:, DISTANCE_INPUTS]
-        res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
-        confusion, _ = R.cross_validate(res, R.Hyperparameters(), inputs, classes, task, e.folds)
-        err = rates(confusion.sum(axis=2), False)["error"][0, :, 1]
+        data, result = _train(dataset_path(out, e.world, scale.steps(e), 0), e, seeds, arch, key,
+                              columns=DISTANCE_INPUTS)
+        err = _pooled(result.confusion, False)["error"][0, :, 1]
         rows.append({"experiment": e.id, "all 35 inputs": (float(full[e.id].mean()), float(full[e.id].std())),
                      "17 distances": (float(err.mean()), float(err.std()))})
     return rows

@@ -9,9 +9,18 @@ contiguous folds. Written to the output folder:
 - ``summary.json`` / ``summary.csv``: per grid point, mean and standard deviation over
   seeds of the train and test errors (a seed's error pools its k folds: every sample is
   tested once), and of the detection rates;
-- ``confusion.npz``: the counts [grid point, seed, fold, train/test, true, predicted];
+- ``confusion.npz``: the counts [grid point, seed, fold, train/test, true, predicted]
+  (``confusion`` of the reported readout; with ``readout = "nested"`` also
+  ``paper_confusion``, the paper's exact readout on the same folds);
+- ``selection.csv`` (nested readout): per grid point, seed and outer fold the chosen ridge
+  and decision, chosen on the training folds only, and its inner-fold error;
 - ``predictions.npz``: seed 0's cross-validated class and outputs per sample at the first
   grid point (``rcnav render --predictions`` draws them).
+
+Readouts: ``nested`` (the default) reports rcnav's selected readout (+-1 targets; ridge and,
+for events, the decision chosen by nested cross-validation, ``reservoir.nested``) with the
+paper's exact readout beside it; ``paper`` runs the paper's method alone (fisher targets,
+the given ridge grid, "no event" when every output is negative).
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import numpy as np
 from reservoir.config import Architecture, Hyperparameters
 
 TASKS = {"events": "event", "location": "location"}
+READOUTS = ("nested", "paper")
 
 
 class TrainError(ValueError):
@@ -50,8 +60,11 @@ class TrainConfig:
     input_scaling: tuple[float, ...] = (Hyperparameters().input_scaling,)
     leak_rate: tuple[float, ...] = (Hyperparameters().leak_rate,)
     bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
-    ridge: tuple[float, ...] = (Hyperparameters().ridge,)
+    ridge: tuple[float, ...] | None = None   # paper: the grid (default 0); nested: the candidates
     chunk: int = 4096
+    readout: str = "nested"
+    inner_folds: int = 5                 # nested: inner folds per outer fold, at least
+    washout: int = 5                     # nested: samples after each sub-block boundary left out
 
     def validate(self) -> "TrainConfig":
         if self.task not in TASKS:
@@ -62,9 +75,23 @@ class TrainConfig:
             raise TrainError(f"folds = {self.folds}: must be >= 2")
         if self.chunk < 1:
             raise TrainError(f"chunk = {self.chunk}: must be >= 1")
+        if self.readout not in READOUTS:
+            raise TrainError(f"readout = {self.readout!r}: must be one of {', '.join(READOUTS)}")
         self.architecture()
         self.grid()
+        self.nested_readout()
         return self
+
+    def nested_readout(self):
+        """The candidates of the nested selection (its ridge grid from ``ridge`` if given)."""
+        from reservoir.nested import RIDGES, Readout
+        import reservoir as R
+        readout = Readout(ridges=tuple(self.ridge) if self.ridge is not None else RIDGES,
+                          inner_folds=self.inner_folds, washout=self.washout)
+        try:
+            return readout.validate(R.Task(2, reject=self.task == "events"))
+        except R.ReservoirConfigError as exc:
+            raise TrainError(str(exc)) from None
 
     def architecture(self):
         import reservoir as R
@@ -74,11 +101,13 @@ class TrainConfig:
             raise TrainError(str(exc)) from None
 
     def grid(self):
-        """The hyperparameter grid (outer product of the value lists)."""
+        """The hyperparameter grid (outer product of the value lists); with the nested readout
+        the ridge is not a grid axis (the paper's readout beside it keeps ridge 0)."""
         import reservoir as R
+        ridge = (0.0,) if self.readout == "nested" or self.ridge is None else self.ridge
         try:
             return R.hyperparameter_grid(spectral_radius=self.spectral_radius, input_scaling=self.input_scaling,
-                                         leak_rate=self.leak_rate, bias_input=self.bias_input, ridge=self.ridge)
+                                         leak_rate=self.leak_rate, bias_input=self.bias_input, ridge=ridge)
         except R.ReservoirConfigError as exc:
             raise TrainError(str(exc)) from None
 
@@ -119,26 +148,78 @@ def load_task_data(store: str | Path, task: str) -> TaskData:
     return TaskData(np.asarray(data["inputs"], np.float32), classes, n_classes, task == "events")
 
 
-def train(data: TaskData, config: TrainConfig, progress=None):
-    """Cross-validates ``config.seeds`` reservoirs; returns (grid, confusion, reject)."""
+class TrainResult(NamedTuple):
+    grid: object                  # reservoir.Hyperparameters with (H,) leaves
+    confusion: np.ndarray         # (H, S, k, 2, C, C) of the reported readout
+    paper_confusion: np.ndarray | None   # nested: the paper's readout on the same folds
+    selection: list[dict] | None  # nested: the chosen candidate per (grid point, seed, fold)
+    reject: bool
+    predictions: dict             # cross-validated outputs and classes at grid point 0
+    paper_predicted: np.ndarray | None = None   # nested: the paper readout's classes, (P, T)
+
+
+def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: int = 1) -> TrainResult:
+    """Cross-validates ``config.seeds`` reservoirs with the configured readout.
+
+    The one training path of ``rcnav train``, ``rcnav reproduce`` and the Python API.
+    ``prediction_seeds``: reservoirs whose per-sample cross-validated predictions are kept
+    (``predicted`` (P, T), ``outputs`` (P, T, n); P = 1 keeps seed 0's as (T,), (T, n)).
+    """
     import jax
 
     import reservoir as R
+    from reservoir.nested import nested_cross_validate, paper_predictions, selected_predictions
 
     config.validate()
     inputs, classes, n_classes, reject = data
     arch, grid = config.architecture(), config.grid()
     reservoirs = R.make_reservoirs(jax.random.PRNGKey(config.key), config.seeds, inputs.shape[1], arch)
     task = R.Task(n_classes, reject)
-    confusion, readouts = R.cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
-                                           chunk=config.chunk, progress=progress)
-    # per-sample cross-validated predictions of seed 0 at the first grid point (for videos)
-    first = jax.tree.map(lambda x: x[:1], reservoirs)
+    first = jax.tree.map(lambda x: x[:prediction_seeds], reservoirs)
     point = R.Hyperparameters(*(float(np.asarray(v)[0]) for v in grid))
-    outputs, predicted = R.cv_predictions(first, point, inputs, readouts[0, :1], task, config.folds)
-    predictions = {"classes": classes, "predicted": predicted[0], "outputs": outputs[0],
-                   "task": np.array(config.task)}
-    return grid, confusion, reject, predictions
+    try:
+        if config.readout == "paper":
+            confusion, readouts = R.cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
+                                                   chunk=config.chunk, progress=progress)
+            outputs, predicted = R.cv_predictions(first, point, inputs, readouts[0, :prediction_seeds], task,
+                                                  config.folds)
+            paper, selection, paper_predicted = None, None, None
+        else:
+            result = nested_cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
+                                           config.nested_readout())
+            if progress:
+                progress(len(classes))
+            confusion, paper = result.confusion, result.paper_confusion
+            picked = result._replace(readouts=result.readouts[:, :prediction_seeds],
+                                     chosen=result.chosen[:, :prediction_seeds],
+                                     paper_readouts=result.paper_readouts[:, :prediction_seeds])
+            outputs, predicted = selected_predictions(picked, first, point, inputs, task)
+            if reject:
+                outputs = outputs[..., 1:]          # one output per event, as the paper's readout
+            _, paper_predicted = paper_predictions(picked, first, point, inputs, task)
+            selection = selection_rows(grid, result)
+    except R.ReservoirConfigError as exc:
+        raise TrainError(str(exc)) from None
+    predictions = {"classes": classes, "predicted": predicted[0] if prediction_seeds == 1 else predicted,
+                   "outputs": outputs[0] if prediction_seeds == 1 else outputs, "task": np.array(config.task)}
+    return TrainResult(grid, confusion, paper, selection, reject, predictions, paper_predicted)
+
+
+def selection_rows(grid, result) -> list[dict]:
+    """One row per (grid point, seed, outer fold): the chosen candidate and its inner error."""
+    points = _grid_rows(grid)
+    rows = []
+    h, s, k = result.chosen.shape
+    for i in range(h):
+        for seed in range(s):
+            for fold in range(k):
+                c = int(result.chosen[i, seed, fold])
+                n = int(result.inner_samples[i, seed, fold])
+                rows.append({**{f: v for f, v in points[i].items() if f != "ridge"}, "seed": seed, "fold": fold,
+                             **result.candidates[c],
+                             "inner_error": float(result.inner_error[i, seed, fold, c]) / max(n, 1),
+                             "inner_samples": n})
+    return rows
 
 
 def _grid_rows(grid) -> list[dict]:
@@ -191,20 +272,27 @@ def _write_atomic(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def write_results(out: str | Path, store: str | Path, config: TrainConfig, grid, confusion, reject,
-                  predictions: dict | None = None) -> list[dict]:
+def write_results(out: str | Path, store, config: TrainConfig, result: TrainResult) -> list[dict]:
+    """Writes the files listed in the module docstring; returns the summary rows (with the
+    paper readout's figures as ``paper_*`` columns when the readout is nested)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows, summary = summarise(grid, confusion, reject)
+    rows, summary = summarise(result.grid, result.confusion, result.reject)
+    if result.paper_confusion is not None:
+        _, paper = summarise(result.grid, result.paper_confusion, result.reject)
+        summary = [{**row, **{f"paper_{k}": v for k, v in p.items() if k.startswith(("train_", "test_"))}}
+                   for row, p in zip(summary, paper)]
+        _write_atomic(out / "selection.csv", csv_text(result.selection).encode())
     _write_atomic(out / "errors.csv", csv_text(rows).encode())
     _write_atomic(out / "summary.csv", csv_text(summary).encode())
-    meta = {"store": str(store), "config": dataclasses.asdict(config), "summary": summary}
+    meta = {"store": str(store), "config": dataclasses.asdict(config), "summary": summary,
+            "selection": result.selection}
     _write_atomic(out / "summary.json", json.dumps(meta, indent=1).encode())
     buf = io.BytesIO()
-    np.savez_compressed(buf, confusion=confusion)
+    extra = {} if result.paper_confusion is None else {"paper_confusion": result.paper_confusion}
+    np.savez_compressed(buf, confusion=result.confusion, **extra)
     _write_atomic(out / "confusion.npz", buf.getvalue())
-    if predictions is not None:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **predictions)
-        _write_atomic(out / "predictions.npz", buf.getvalue())
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **result.predictions)
+    _write_atomic(out / "predictions.npz", buf.getvalue())
     return summary

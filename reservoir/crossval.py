@@ -28,7 +28,7 @@ from jax.sharding import Mesh, PartitionSpec as P
 from .config import Architecture, Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .network import Reservoir, harvest, make_reservoir
 from .readout import (FoldStatistics, Task, add_statistics, block_confusion, block_statistics, fit_folds,
-                      fit_sums)
+                      fit_sums, warn_underdetermined)
 
 DEFAULT_CHUNK = 4096
 
@@ -133,6 +133,36 @@ def as_grid(hyper: Hyperparameters) -> Hyperparameters:
     return Hyperparameters(*(jnp.asarray(np.broadcast_to(v, (h,))) for v in leaves))
 
 
+def check_inputs(reservoirs: Reservoir, inputs, classes, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """(inputs float32 (T, n), classes int32 (T,)) after checking shapes, values and labels."""
+    inputs = np.asarray(inputs, np.float32)
+    classes = np.asarray(classes)
+    if inputs.ndim != 2 or classes.ndim != 1 or len(inputs) != len(classes):
+        raise ReservoirConfigError(f"inputs of shape {inputs.shape} and labels of shape {classes.shape}: "
+                                   "need (T, n_inputs) and (T,)")
+    if inputs.shape[1] + 1 != reservoirs.w_in.shape[-1]:
+        raise ReservoirConfigError(f"inputs have {inputs.shape[1]} columns; the reservoirs were built "
+                                   f"for {reservoirs.w_in.shape[-1] - 1}")
+    if not np.all(np.isfinite(inputs)):
+        bad = np.argwhere(~np.isfinite(inputs))[0]
+        raise ReservoirConfigError(f"inputs[{bad[0]}, {bad[1]}] = {inputs[tuple(bad)]}: not finite")
+    if len(classes) and (classes.min() < -1 or classes.max() >= task.n_classes):
+        value = classes.min() if classes.min() < -1 else classes.max()
+        raise ReservoirConfigError(f"label {int(value)}: out of range [-1, {task.n_classes - 1}] "
+                                   f"for {task.n_classes} classes")
+    return inputs, classes.astype(np.int32)
+
+
+def shard_seeds(reservoirs: Reservoir, mesh: Mesh) -> tuple[Reservoir, int]:
+    """The reservoirs padded (by repeating the first ones) to a multiple of the mesh's devices,
+    and their number before padding."""
+    n_seeds, n_dev = reservoirs.w_unit.shape[0], mesh.devices.size
+    padded = -(-n_seeds // n_dev) * n_dev
+    if padded != n_seeds:
+        reservoirs = jax.tree.map(lambda x: jnp.concatenate([x, x[:padded - n_seeds]]), reservoirs)
+    return reservoirs, n_seeds
+
+
 def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
                    classes: np.ndarray, task: Task, n_folds: int, chunk: int = DEFAULT_CHUNK,
                    vectorize: bool | None = None,
@@ -151,31 +181,15 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
       (confusion (H, S, k, 2, C, C) int64 [fold, train/test, true, predicted],
        readouts (H, S, k, N + 1, n_outputs) float64).
     """
-    inputs = np.asarray(inputs, np.float32)
-    classes = np.asarray(classes)
-    if inputs.ndim != 2 or classes.ndim != 1 or len(inputs) != len(classes):
-        raise ReservoirConfigError(f"inputs of shape {inputs.shape} and labels of shape {classes.shape}: "
-                                   "need (T, n_inputs) and (T,)")
-    if inputs.shape[1] + 1 != reservoirs.w_in.shape[-1]:
-        raise ReservoirConfigError(f"inputs have {inputs.shape[1]} columns; the reservoirs were built "
-                                   f"for {reservoirs.w_in.shape[-1] - 1}")
-    if not np.all(np.isfinite(inputs)):
-        bad = np.argwhere(~np.isfinite(inputs))[0]
-        raise ReservoirConfigError(f"inputs[{bad[0]}, {bad[1]}] = {inputs[tuple(bad)]}: not finite")
-    if len(classes) and (classes.min() < -1 or classes.max() >= task.n_classes):
-        value = classes.min() if classes.min() < -1 else classes.max()
-        raise ReservoirConfigError(f"label {int(value)}: out of range [-1, {task.n_classes - 1}] "
-                                   f"for {task.n_classes} classes")
+    inputs, classes = check_inputs(reservoirs, inputs, classes, task)
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
-    classes = classes.astype(np.int32)
     bounds = tuple(fold_bounds(len(classes), n_folds))
     grid = as_grid(hyper)
+    warn_underdetermined(len(classes) - max(np.diff(bounds)), reservoirs.w_unit.shape[-1] + 1, grid.ridge)
     mesh = seed_mesh()
-    n_seeds, n_dev = reservoirs.w_unit.shape[0], mesh.devices.size
-    padded = -(-n_seeds // n_dev) * n_dev     # seeds padded to a multiple of the devices
-    if padded != n_seeds:
-        reservoirs = jax.tree.map(lambda x: jnp.concatenate([x, x[:padded - n_seeds]]), reservoirs)
+    reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
+    padded = reservoirs.w_unit.shape[0]
     vectorize = default_vectorize() if vectorize is None else vectorize
     fused, first, second, fit = _programs(mesh, bounds, task, vectorize)
 

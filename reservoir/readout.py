@@ -16,13 +16,31 @@ then redone with ``FALLBACK_JITTER``. The tests compare predictions with
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
+import numpy as np
 import jax
 import jax.numpy as jnp
 
 JITTER = 1e-13          # times the mean diagonal, always added
 FALLBACK_JITTER = 1e-8  # when the factorisation with JITTER fails (a singular Gram matrix)
+
+
+class UnderdeterminedWarning(UserWarning):
+    """A readout fitted without regularisation on fewer than two samples per weight."""
+
+
+def warn_underdetermined(train_samples: int, weights: int, ridges) -> bool:
+    """Warns (one line) when a readout of ``weights`` weights per output is fitted with a
+    ridge of 0 on fewer than ``2 * weights`` samples: such a fit (nearly) interpolates its
+    training data, train error near 0 and test error near chance. Returns whether it warned."""
+    if train_samples >= 2 * weights or not np.any(np.asarray(ridges) == 0):
+        return False
+    warnings.warn(f"readout fitted without regularisation on {train_samples} samples for {weights} weights "
+                  f"per output (fewer than 2 per weight): expect train error near 0 and test error near "
+                  f"chance; give a ridge > 0 or more data", UnderdeterminedWarning, stacklevel=3)
+    return True
 
 
 class Task(NamedTuple):

@@ -49,12 +49,14 @@ def test_table_numbers_are_the_trainings(run):
     """Table 1's errors, read back, equal a separate cross-validation of the same stores."""
     import reservoir as R
     from reservoir.metrics import rates
+    from reservoir.nested import nested_cross_validate
     from sim.dataset import open_dataset
 
     out, tables = run
     rows = {int(r["experiment"]): r for r in csv.DictReader(open(out / "table1.csv"))}
     for a in tables["ablation"]:        # the ablation's full-input column is Table 1's test error
-        assert a["all 35 inputs"][0] == pytest.approx(float(rows[a["experiment"]]["test_error_mean"]), abs=1e-12)
+        assert a["all 35 inputs"][0] == pytest.approx(float(rows[a["experiment"]]["selected_test_error_mean"]),
+                                                      abs=1e-12)
     for e in EXPERIMENTS:
         data = open_dataset(dataset_path(out, e.world, TINY.steps(e), 0))
         if e.task == "events":
@@ -62,12 +64,15 @@ def test_table_numbers_are_the_trainings(run):
         else:
             task, classes = R.Task(int(data.attrs["n_locations"]), False), data["location"]
         res = R.make_reservoirs(jax.random.PRNGKey(0), TINY.seeds, 35, R.Architecture(TINY.neurons))
-        for radius, column in ((0.95, "test_error_mean"), (0.0, "baseline_test_error_mean")):
-            conf, _ = R.cross_validate(res, R.Hyperparameters(spectral_radius=radius), data["inputs"],
-                                       np.asarray(classes, np.int64), task, e.folds)
+        for radius, split in ((0.95, "test"), (0.0, "baseline_test")):
+            hyper = R.Hyperparameters(spectral_radius=radius)
+            conf, _ = R.cross_validate(res, hyper, data["inputs"], np.asarray(classes, np.int64), task, e.folds)
             expected = rates(conf.sum(axis=2), task.reject)["error"][0, :, 1].mean()
-            assert float(rows[e.id][column]) == pytest.approx(expected, abs=1e-12), (e.id, column)
-        assert float(rows[e.id]["paper_test_error"]) == e.paper_test
+            assert float(rows[e.id][f"paper_{split}_error_mean"]) == pytest.approx(expected, abs=1e-12), (e.id, split)
+            nested = nested_cross_validate(res, hyper, data["inputs"], np.asarray(classes, np.int64), task, e.folds)
+            expected = rates(nested.confusion.sum(axis=2), task.reject)["error"][0, :, 1].mean()
+            assert float(rows[e.id][f"selected_{split}_error_mean"]) == pytest.approx(expected, abs=1e-12)
+        assert float(rows[e.id]["paper_figure_test_error"]) == e.paper_test
         assert int(rows[e.id]["samples"]) == len(classes)
 
 

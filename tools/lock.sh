@@ -21,6 +21,7 @@ for py in "${pythons[@]}"; do
   # A non-editable install in a copy of the tree, so the lock never depends on this checkout's state.
   "$tmp/venv/bin/python" -m pip install -q --disable-pip-version-check --no-cache-dir ".[test]" 2>&1 \
     | grep -v "is ignored: it is neither a file nor a directory" || true
+  rm -rf build ./*.egg-info       # what the non-editable build left in the tree
   out="requirements/lock-$tag.txt"
   {
     echo "# Every package that 'pip install .[test]' resolves on $("$py" -V 2>&1) (Linux x86_64)."

@@ -1,0 +1,315 @@
+"""Nested cross-validation of the readout, beside the paper's exact one, on one harvest.
+
+The paper's readout (eqs. 2-4): least squares on fisher-relabelled targets, no
+regularisation, and for events "no event when every output is negative". That rule is
++-1 targets with a per-output threshold of 2 p_i - 1 (p_i: the event's share of the
+training samples; see ``readout``), which with rare events sits just above the no-event
+target, so output noise becomes false alarms. rcnav's selected readout fits +-1 targets
+(``pm1``) and chooses, on the training folds only, the ridge (a log grid that includes 0)
+and, for events, the decision: no event when every event output is below a threshold
+``t`` (a grid), or "no event" as one more class of a winner-take-all.
+
+Layout: the sequence is cut into ``n_folds`` contiguous outer folds, each into ``m``
+contiguous sub-blocks, ``m`` chosen so that an outer training set holds at least
+``inner_folds`` sub-blocks; the inner folds of outer fold k are its training sub-blocks,
+each left out in turn, so an inner training set is at least (1 - 1 / inner_folds) of the
+outer one. The first ``washout`` samples of a sub-block (its *head*, where the state still
+carries the previous sub-block's inputs) enter a fit only when the previous sub-block is in
+the same training set, and are never scored in the inner folds. Every split's normal
+equations are a weighted sum of per-sub-block sums (head and body apart), so each
+reservoir is harvested once. The paper's readout is fitted on whole outer training folds
+(no washout) and every sample of an outer test fold is scored, for both readouts.
+
+Candidates are scored by their pooled inner error (ties: the later candidate, i.e. the
+larger ridge); the outer test error of the chosen candidate is reported.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache, partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .config import Hyperparameters, ReservoirConfigError
+from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
+from .network import Reservoir, harvest
+from .readout import (FoldStatistics, Task, block_confusion, block_statistics, fisher_values, solve_readout,
+                      warn_underdetermined)
+
+RIDGES = (0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
+THRESHOLDS = (-0.8, -0.6, -0.4, -0.2, 0.0, 0.2, 0.4)
+
+
+class Readout(NamedTuple):
+    """What the nested selection chooses from (static under ``jit``).
+
+    ridges: Tikhonov terms (on the states' sum of squares, bias unpenalised).
+    thresholds: events: no event when every +-1 event output is below the threshold.
+    no_event_class: events: also try "no event" as one more winner-take-all class.
+    inner_folds: at least this many inner folds per outer fold (>= 2).
+    washout: samples at the start of each sub-block kept out of fits and inner scores.
+    """
+    ridges: tuple[float, ...] = RIDGES
+    thresholds: tuple[float, ...] = THRESHOLDS
+    no_event_class: bool = True
+    inner_folds: int = 5
+    washout: int = 5
+
+    def decisions(self, task: Task) -> tuple[tuple[str, float], ...]:
+        """The decision rules tried: ("threshold", t), ("class", 0) for events; ("wta", 0)."""
+        if not task.reject:
+            return (("wta", 0.0),)
+        return tuple(("threshold", float(t)) for t in self.thresholds) + \
+            ((("class", 0.0),) if self.no_event_class else ())
+
+    def candidates(self, task: Task) -> list[dict]:
+        """Every (ridge, decision) point, in the order of the candidate axis."""
+        return [{"ridge": float(r), "decision": d, "threshold": t}
+                for r in self.ridges for d, t in self.decisions(task)]
+
+    def validate(self, task: Task) -> "Readout":
+        if not self.ridges:
+            raise ReservoirConfigError("ridge = (): the nested selection needs at least one value")
+        for r in self.ridges:
+            if not np.isfinite(r) or r < 0:
+                raise ReservoirConfigError(f"ridge = {r!r}: must be >= 0")
+        if task.reject and not self.decisions(task):
+            raise ReservoirConfigError("thresholds = (): events need a threshold or the no-event class")
+        if self.inner_folds < 2:
+            raise ReservoirConfigError(f"inner_folds = {self.inner_folds!r}: must be >= 2")
+        if self.washout < 0:
+            raise ReservoirConfigError(f"washout = {self.washout!r}: must be >= 0")
+        return self
+
+
+def decide(outputs: jax.Array, decision: str, threshold: float, task: Task) -> jax.Array:
+    """Classes (...,) from +-1 outputs (..., n_classes) over every class (class 0 included).
+
+    ``threshold``: the most active event output's class, or 0 if every event output is below
+    ``threshold``; ``class``: the most active of all outputs; ``wta``: the same, for locations.
+    """
+    if decision == "threshold":
+        events = outputs[..., 1:]
+        best = jnp.argmax(events, axis=-1).astype(jnp.int32) + 1
+        return jnp.where(jnp.max(events, axis=-1) < threshold, 0, best)
+    return jnp.argmax(outputs, axis=-1).astype(jnp.int32)
+
+
+class Layout(NamedTuple):
+    """Sub-blocks and splits (static numpy data, hashable as tuples)."""
+    starts: tuple[int, ...]          # sub-block starts, and the sequence length
+    fold: tuple[int, ...]            # outer fold of each sub-block
+    n_folds: int
+    inner: tuple[tuple[int, int], ...]  # (outer fold, left-out sub-block) of each inner split
+    washout: int
+
+    @property
+    def n_blocks(self) -> int:
+        return len(self.fold)
+
+    def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(paper (k, B, 2), outer (k, B, 2), inner (I, B, 2)) 0/1 weights of the [head, body]
+        sums of each sub-block in each split's training set."""
+        fold, b = np.array(self.fold), self.n_blocks
+
+        def washed(train: np.ndarray) -> np.ndarray:
+            head = train & np.concatenate([[True], train[:-1]])     # the previous block trains too
+            return np.stack([head, train], axis=-1).astype(np.float64)
+
+        paper = np.stack([np.repeat((fold != k)[:, None], 2, axis=1) for k in range(self.n_folds)]).astype(float)
+        outer = np.stack([washed(fold != k) for k in range(self.n_folds)])
+        inner = np.stack([washed((fold != k) & (np.arange(b) != j)) for k, j in self.inner])
+        return paper, outer, inner
+
+
+def make_layout(n: int, n_folds: int, inner_folds: int, washout: int) -> Layout:
+    """Sub-blocks of ``n`` samples for ``n_folds`` outer folds and at least ``inner_folds``
+    inner folds per outer fold."""
+    bounds = fold_bounds(n, n_folds)
+    per_fold = -(-inner_folds // (n_folds - 1))
+    starts, fold = [], []
+    for k in range(n_folds):
+        a, b = bounds[k], bounds[k + 1]
+        starts += [a + i * (b - a) // per_fold for i in range(per_fold)]
+        fold += [k] * per_fold
+    starts.append(n)
+    shortest = min(b - a for a, b in zip(starts[:-1], starts[1:]))
+    if shortest <= washout:
+        raise ReservoirConfigError(f"{n} samples: sub-blocks of {shortest} samples for {n_folds} folds x "
+                                   f"{per_fold} inner blocks leave nothing after a washout of {washout}")
+    inner = tuple((k, j) for k in range(n_folds) for j in range(len(fold)) if fold[j] != k)
+    return Layout(tuple(starts), tuple(fold), n_folds, inner, washout)
+
+
+def _split_sums(weights: jax.Array, heads: FoldStatistics, bodies: FoldStatistics) -> FoldStatistics:
+    """Sums (splits, ...) of the blocks' [head, body] sums (B, ...) under weights (splits, B, 2)."""
+    return jax.tree.map(lambda h, b: jnp.tensordot(weights[..., 0], h, 1) + jnp.tensordot(weights[..., 1], b, 1),
+                        heads, bodies)
+
+
+def _pm1_cross(stats: FoldStatistics) -> jax.Array:
+    """Z^T Y for +-1 targets over every class: 2 Z^T 1_class - Z^T 1."""
+    return 2.0 * stats.positives - stats.gram[..., :, -1:]
+
+
+def _paper_cross(stats: FoldStatistics, task: Task) -> jax.Array:
+    """Z^T Y for the fisher targets (eq. 4) of the paper's outputs (events 1.., or all classes)."""
+    cols = slice(task.first_class, None)
+    p, q = fisher_values(stats.n_plus[..., cols], stats.n)
+    return stats.gram[..., :, -1:] * q[..., None, :] + stats.positives[..., cols] * (p - q)[..., None, :]
+
+
+def _one(res, hyper, u, classes, *, layout: Layout, task: Task, readout: Readout, vectorize: bool):
+    """Everything for one (grid point, reservoir): both readouts' confusion counts."""
+    states, _ = harvest(res, hyper, u)
+    all_classes = Task(task.n_classes, reject=False)         # indicators over every class
+    starts, w = layout.starts, layout.washout
+    blocks = [(states[a:b], classes[a:b]) for a, b in zip(starts[:-1], starts[1:])]
+    heads = [block_statistics(s[:w], c[:w], all_classes) for s, c in blocks]
+    bodies = [block_statistics(s[w:], c[w:], all_classes) for s, c in blocks]
+    stack = lambda xs: jax.tree.map(lambda *x: jnp.stack(x), *xs)   # noqa: E731
+    heads, bodies = stack(heads), stack(bodies)
+    paper_w, outer_w, inner_w = (jnp.asarray(x) for x in layout.weights())
+
+    # the paper's readout: fisher targets, the hyperparameters' ridge, whole training folds
+    paper_stats = _split_sums(paper_w, heads, bodies)
+    paper_readouts = _each(lambda st: solve_readout(st.gram, _paper_cross(st, task), hyper.ridge),
+                           paper_stats, vectorize)                                     # (k, F, out)
+    paper_conf = sum(block_confusion(s, c, layout.fold[j], paper_readouts, task)
+                     for j, (s, c) in enumerate(blocks))                                # (k, 2, C, C)
+
+    # the selected readout: +-1 targets, every ridge, outer and inner splits
+    stats = _split_sums(jnp.concatenate([outer_w, inner_w]), heads, bodies)
+    ridges = jnp.asarray(readout.ridges, jnp.float64)
+    fits = _each(lambda st: _each(lambda r: solve_readout(st.gram, _pm1_cross(st), r), ridges, vectorize),
+                 stats, vectorize)                                                     # (k + I, R, F, C)
+    outer_fits, inner_fits = fits[:layout.n_folds], fits[layout.n_folds:]
+    decisions = readout.decisions(task)
+    n_cand, c = len(readout.ridges) * len(decisions), task.n_classes
+
+    def predictions(z, w_):                                   # (..., R, F, C) -> (..., cand, T)
+        out = jnp.einsum("tf,...rfo->...rto", z, w_)
+        per = [decide(out, d, t, task) for d, t in decisions]                # each (..., R, T)
+        pred = jnp.stack(per, axis=-2)                                       # (..., R, D, T)
+        return pred.reshape(pred.shape[:-3] + (n_cand, pred.shape[-1]))
+
+    sel_conf = jnp.zeros((layout.n_folds, 2, n_cand, c, c), jnp.int32)
+    inner_err = jnp.zeros((layout.n_folds, n_cand), jnp.int32)
+    inner_n = jnp.zeros((layout.n_folds,), jnp.int32)
+    cells = jnp.arange(n_cand)[:, None] * (c * c)
+    for j, (s, cls) in enumerate(blocks):
+        z = jnp.concatenate([s, jnp.ones_like(s[:, :1])], axis=-1).astype(jnp.float64)
+        known = cls >= 0
+        pred = predictions(z, outer_fits)                                    # (k, cand, T)
+        cell = jnp.where(known[None, None, :], cls[None, None, :] * c + pred + cells[None], n_cand * c * c)
+        counts = jax.vmap(lambda i: jnp.bincount(i.ravel(), length=n_cand * c * c + 1))(cell)
+        counts = counts[:, :n_cand * c * c].reshape(layout.n_folds, n_cand, c, c).astype(jnp.int32)
+        test = (jnp.arange(layout.n_folds) == layout.fold[j])[:, None, None, None]
+        sel_conf += jnp.stack([jnp.where(test, 0, counts), jnp.where(test, counts, 0)], axis=1)
+        rows = [i for i, (_, b) in enumerate(layout.inner) if b == j]     # inner splits leaving j out
+        scored = known & (jnp.arange(len(cls)) >= w)                       # the body of the block
+        pred = predictions(z, inner_fits[jnp.asarray(rows)])                # (k - 1, cand, T)
+        wrong = ((pred != cls[None, None, :]) & scored[None, None, :]).sum(-1).astype(jnp.int32)
+        folds = jnp.asarray([layout.inner[i][0] for i in rows])
+        inner_err = inner_err.at[folds].add(wrong)
+        inner_n = inner_n.at[folds].add(scored.sum().astype(jnp.int32))
+
+    # the choice per outer fold: the least pooled inner error; ties go to the later candidate
+    chosen = n_cand - 1 - jnp.argmin(inner_err[:, ::-1], axis=-1)
+    ridge_of = jnp.arange(n_cand) // len(decisions)
+    folds = jnp.arange(layout.n_folds)
+    sel_readouts = outer_fits[folds, ridge_of[chosen]]                      # (k, F, C)
+    chosen_conf = sel_conf[folds, :, chosen]                                # (k, 2, C, C)
+    return paper_conf, chosen_conf, chosen, inner_err, inner_n, paper_readouts, sel_readouts
+
+
+class NestedResult(NamedTuple):
+    """Both readouts' cross-validation, per grid point H, reservoir S and outer fold k."""
+    paper_confusion: np.ndarray      # (H, S, k, 2, C, C) [train/test, true, predicted]
+    confusion: np.ndarray            # (H, S, k, 2, C, C) of the selected candidate
+    chosen: np.ndarray               # (H, S, k) index into ``candidates``
+    inner_error: np.ndarray          # (H, S, k, candidates) inner-fold errors (counts)
+    inner_samples: np.ndarray        # (H, S, k) samples scored in the inner folds
+    paper_readouts: np.ndarray       # (H, S, k, N + 1, n_outputs)
+    readouts: np.ndarray             # (H, S, k, N + 1, n_classes) of the selected candidate
+    candidates: list                 # [{"ridge", "decision", "threshold"}]
+    layout: Layout
+
+
+@lru_cache(maxsize=32)
+def _program(mesh, layout: Layout, task: Task, readout: Readout, vectorize: bool):
+    fn = partial(_one, layout=layout, task=task, readout=readout, vectorize=vectorize)
+
+    def batch(res, grid, u, classes):
+        return _each(lambda h: _each(lambda r: fn(r, h, u, classes), res, vectorize), grid, vectorize)
+
+    s, r, hs = jax.sharding.PartitionSpec("seeds"), jax.sharding.PartitionSpec(), \
+        jax.sharding.PartitionSpec(None, "seeds")
+    return jax.jit(jax.shard_map(batch, mesh=mesh, in_specs=(s, r, r, r), out_specs=(hs,) * 7,
+                                 check_vma=False))
+
+
+def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
+                          classes: np.ndarray, task: Task, n_folds: int, readout: Readout = Readout(),
+                          vectorize: bool | None = None) -> NestedResult:
+    """Cross-validates the paper's readout and the nested-selected one on one harvest.
+
+    Args:
+      reservoirs: S reservoirs (leading seed axis); hyper: scalars or (H,) grid leaves (their
+        ridge is the paper readout's; the selected readout's ridge comes from ``readout``).
+      inputs: (T, n_inputs); classes: (T,) int in [-1, n_classes), -1 = unknown (ignored).
+      n_folds: outer folds; readout: the candidates and the inner layout.
+
+    The whole sequence is harvested at once (memory grows with T x neurons per reservoir
+    in flight).
+    """
+    inputs, classes = check_inputs(reservoirs, inputs, classes, task)
+    readout.validate(task)
+    layout = make_layout(len(classes), n_folds, readout.inner_folds, readout.washout)
+    grid = as_grid(hyper)
+    mesh = seed_mesh()
+    reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
+    vectorize = default_vectorize() if vectorize is None else vectorize
+    program = _program(mesh, layout, task, readout, vectorize)
+    with jax.enable_x64(True):
+        out = program(reservoirs, grid, jnp.asarray(inputs), jnp.asarray(classes))
+    paper_conf, conf, chosen, inner_err, inner_n, paper_w, sel_w = (np.asarray(x)[:, :n_seeds] for x in out)
+    weights = reservoirs.w_unit.shape[-1] + 1
+    paper_train = len(classes) - max(np.diff(fold_bounds(len(classes), n_folds)))
+    if not warn_underdetermined(paper_train, weights, grid.ridge):
+        chosen_ridges = np.asarray([c["ridge"] for c in readout.candidates(task)])[chosen]
+        warn_underdetermined(paper_train - layout.washout * layout.n_blocks, weights, chosen_ridges)
+    return NestedResult(paper_conf.astype(np.int64), conf.astype(np.int64), chosen, inner_err, inner_n,
+                        paper_w, sel_w, readout.candidates(task), layout)
+
+
+def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
+                         inputs: np.ndarray, task: Task, point: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-validated outputs (S, T, n_classes) and classes (S, T) of the selected readout at
+    grid point ``point``: each sample scored by its outer fold's readout and decision."""
+    from .crossval import predict
+
+    bounds = fold_bounds(len(inputs), result.layout.n_folds)
+    outs, classes = [], []
+    for k in range(result.layout.n_folds):
+        out, _ = predict(reservoirs, hyper, inputs, result.readouts[point, :, k], Task(task.n_classes, False))
+        out = out[:, bounds[k]:bounds[k + 1]]
+        picks = [result.candidates[int(i)] for i in result.chosen[point, :, k]]
+        cls = np.stack([np.asarray(decide(o, p["decision"], p["threshold"], task)) for o, p in zip(out, picks)])
+        outs.append(out)
+        classes.append(cls)
+    return np.concatenate(outs, axis=1), np.concatenate(classes, axis=1)
+
+
+def paper_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
+                      inputs: np.ndarray, task: Task, point: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-validated outputs (S, T, n_outputs) and classes (S, T) of the paper's readout."""
+    from .crossval import cv_predictions
+    return cv_predictions(reservoirs, hyper, inputs, result.paper_readouts[point], task, result.layout.n_folds)
+
+
+__all__ = ["Readout", "NestedResult", "Layout", "decide", "make_layout", "nested_cross_validate",
+           "selected_predictions", "paper_predictions"]
