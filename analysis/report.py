@@ -36,7 +36,7 @@ DEVIATIONS = [
     "cross-validation on the training folds: each outer fold cut into sub-blocks, at least 5 inner "
     "folds per outer fold, 5 samples of washout after each sub-block boundary kept out of the fits).",
     "Kidnapping: repeated moves between locations 27 and 54 on fresh trajectories (the paper: once, "
-    "54 to 27); the readout is trained on all of exp. 3's data; recovery counts resampled steps "
+    "54 to 27); the paper's readout is trained on all of exp. 3's data; recovery counts resampled steps "
     "from the kidnapping to the first correct prediction.",
     "Distance-only ablation: the 17 distance inputs; the paper removes colour and actuator inputs "
     "and reports 'the same performance' without numbers.",
@@ -143,7 +143,8 @@ def selection_markdown(rows: list[dict]) -> str:
     lines = ["What the nested selection chose (share of the (reservoir, outer fold) choices at the paper's "
              "spectral radius, over all trajectories):", "", "| exp. | ridges | decisions |", "|---:|---|---|"]
     for r in rows:
-        ridges = ", ".join(f"{k.split()[1]}: {v:.0%}" for k, v in r["selection"].items() if k.startswith("ridge"))
+        ridges = ", ".join(f"{k.split()[1]}: {v:.0%}" for k, v in sorted(
+            ((k, v) for k, v in r["selection"].items() if k.startswith("ridge")), key=lambda kv: float(kv[0].split()[1])))
         decisions = ", ".join(f"{k}: {v:.0%}" for k, v in r["selection"].items() if not k.startswith("ridge"))
         lines.append(f"| {r['experiment']} | {ridges} | {decisions} |")
     return "\n".join(lines) + "\n"
@@ -181,7 +182,7 @@ def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
 
 
 def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures,
-              videos: dict | None = None) -> dict:
+              videos: dict | None = None, ablation_warnings: list[str] = ()) -> dict:
     from sim.generate import versions
 
     rows = table1_rows(results)
@@ -216,6 +217,9 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
               + (f" (quartiles {np.percentile(rec, 25):g} and {np.percentile(rec, 75):g})" if len(rec) else "")
               + f"; {kidnap['never']} never recovered before the next kidnapping.", "",
               "## Distance-only ablation", "", ablation_markdown(ablation),
+              "## Warnings", ""] + ([f"- exp. {r.experiment.id}: {w}" for r in results for w in r.warnings]
+                                    + [f"- distance-only ablation: {w}" for w in ablation_warnings]
+                                    or ["None."]) + ["",
               "## Deviations from the paper", ""] + [f"- {d}" for d in DEVIATIONS] + [
               "", "## Configuration", "", "```", f"{dataclasses.asdict(scale)}",
               *[f"exp. {r.experiment.id}: {dataclasses.asdict(r.experiment)}" for r in results], "```", "",

@@ -12,9 +12,11 @@ first kidnapping, rendered in parallel processes.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +44,7 @@ class ExperimentResult:
     distance_m: float | None   # mean distance predicted point - true position [m] (selected, location)
     selection: dict            # the chosen ridges and decisions: value -> share of (seed, fold) choices
     figure_data: dict          # what the figures of this experiment draw (trajectory 0, seed 0)
+    warnings: list = dataclasses.field(default_factory=list)   # underdetermined fits, one line each
 
     @property
     def train(self) -> np.ndarray:
@@ -148,6 +151,32 @@ def _pooled(confusion: np.ndarray, reject: bool) -> dict:
 
 def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajectories: int, arch,
                    key: int = 0) -> ExperimentResult:
+    """Both readouts on every trajectory of ``e``; the warnings of underdetermined fits are
+    kept with the result (the report lists them) instead of printed."""
+    found: list[str] = []
+    with underdetermined_warnings(found):
+        result = _run_experiment(out, e, scale, seeds, trajectories, arch, key)
+    result.warnings = found
+    return result
+
+
+@contextlib.contextmanager
+def underdetermined_warnings(into: list):
+    """Collects the distinct underdetermined-fit warnings raised inside into ``into``; other
+    warnings pass through."""
+    from reservoir.readout import UnderdeterminedWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UnderdeterminedWarning)
+        yield
+    for w in caught:
+        if not issubclass(w.category, UnderdeterminedWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    into.extend(sorted({str(w.message) for w in caught if issubclass(w.category, UnderdeterminedWarning)}))
+
+
+def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajectories: int, arch,
+                    key: int = 0) -> ExperimentResult:
     from mjcf import load_world
     from sim.dataset import open_dataset
 
@@ -314,10 +343,14 @@ def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1
     results = []
     for e in tqdm(EXPERIMENTS, desc="reservoirs (train + test)", unit="experiment", disable=not progress):
         results.append(run_experiment(out, e, scale, seeds, trajectories, arch, key))
-    ablation = run_ablation(out, scale, seeds, arch, {r.experiment.id: r.test[0] for r in results}, key)
+    ablation_warnings: list[str] = []
+    with underdetermined_warnings(ablation_warnings):
+        ablation = run_ablation(out, scale, seeds, arch, {r.experiment.id: r.test[0] for r in results}, key)
+
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
     paths = figures.write_all(out, results, kidnap)
     clips = write_videos(out, scale, results, kidnap, progress) if videos else {}
-    tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths, clips)
+    tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths, clips,
+                              ablation_warnings)
     (out / "results.json").write_text(json.dumps(tables, indent=1))
     return tables

@@ -10,9 +10,11 @@ from .crossval import (as_grid, cross_validate, cv_predictions, fit_readouts, fo
                        predict)
 from .metrics import rates
 from .network import Reservoir, harvest, make_reservoir, recurrent_weights, spectral_radius
-from .readout import Task, fisher_relabel, winner_take_all
+from .nested import NestedResult, Readout, nested_cross_validate
+from .readout import Task, UnderdeterminedWarning, fisher_relabel, winner_take_all
 
 __all__ = ["Architecture", "Hyperparameters", "ReservoirConfigError", "Reservoir", "Task",
            "as_grid", "cross_validate", "fit_readouts", "fold_bounds", "predict", "cv_predictions", "fisher_relabel", "harvest",
-           "hyperparameter_grid", "make_reservoir", "make_reservoirs", "rates", "recurrent_weights",
+           "hyperparameter_grid", "make_reservoir", "nested_cross_validate", "NestedResult", "Readout",
+           "UnderdeterminedWarning", "make_reservoirs", "rates", "recurrent_weights",
            "spectral_radius", "validate_architecture", "validate_hyperparameters", "winner_take_all"]

@@ -181,37 +181,28 @@ def _one(res, hyper, u, classes, *, layout: Layout, task: Task, readout: Readout
     paper_conf = sum(block_confusion(s, c, layout.fold[j], paper_readouts, task)
                      for j, (s, c) in enumerate(blocks))                                # (k, 2, C, C)
 
-    # the selected readout: +-1 targets, every ridge, outer and inner splits
-    stats = _split_sums(jnp.concatenate([outer_w, inner_w]), heads, bodies)
+    # the selected readout: +-1 targets. The inner splits are fitted at every ridge and
+    # scored with every decision; then each outer fold is fitted and scored once, with the
+    # candidate its inner folds chose.
+    outer_stats = _split_sums(outer_w, heads, bodies)
+    inner_stats = _split_sums(inner_w, heads, bodies)
     ridges = jnp.asarray(readout.ridges, jnp.float64)
-    fits = _each(lambda st: _each(lambda r: solve_readout(st.gram, _pm1_cross(st), r), ridges, vectorize),
-                 stats, vectorize)                                                     # (k + I, R, F, C)
-    outer_fits, inner_fits = fits[:layout.n_folds], fits[layout.n_folds:]
+    inner_fits = _each(lambda st: _each(lambda r: solve_readout(st.gram, _pm1_cross(st), r), ridges, vectorize),
+                       inner_stats, vectorize)                                   # (I, R, F, C)
     decisions = readout.decisions(task)
-    n_cand, c = len(readout.ridges) * len(decisions), task.n_classes
+    n_cand, c, k = len(readout.ridges) * len(decisions), task.n_classes, layout.n_folds
 
-    def predictions(z, w_):                                   # (..., R, F, C) -> (..., cand, T)
-        out = jnp.einsum("tf,...rfo->...rto", z, w_)
-        per = [decide(out, d, t, task) for d, t in decisions]                # each (..., R, T)
-        pred = jnp.stack(per, axis=-2)                                       # (..., R, D, T)
-        return pred.reshape(pred.shape[:-3] + (n_cand, pred.shape[-1]))
+    def decide_all(out):                                      # (..., T, C) -> (..., D, T)
+        return jnp.stack([decide(out, d, t, task) for d, t in decisions], axis=-2)
 
-    sel_conf = jnp.zeros((layout.n_folds, 2, n_cand, c, c), jnp.int32)
-    inner_err = jnp.zeros((layout.n_folds, n_cand), jnp.int32)
-    inner_n = jnp.zeros((layout.n_folds,), jnp.int32)
-    cells = jnp.arange(n_cand)[:, None] * (c * c)
-    for j, (s, cls) in enumerate(blocks):
-        z = jnp.concatenate([s, jnp.ones_like(s[:, :1])], axis=-1).astype(jnp.float64)
-        known = cls >= 0
-        pred = predictions(z, outer_fits)                                    # (k, cand, T)
-        cell = jnp.where(known[None, None, :], cls[None, None, :] * c + pred + cells[None], n_cand * c * c)
-        counts = jax.vmap(lambda i: jnp.bincount(i.ravel(), length=n_cand * c * c + 1))(cell)
-        counts = counts[:, :n_cand * c * c].reshape(layout.n_folds, n_cand, c, c).astype(jnp.int32)
-        test = (jnp.arange(layout.n_folds) == layout.fold[j])[:, None, None, None]
-        sel_conf += jnp.stack([jnp.where(test, 0, counts), jnp.where(test, counts, 0)], axis=1)
+    blocks_z = [jnp.concatenate([s, jnp.ones_like(s[:, :1])], axis=-1).astype(jnp.float64) for s, _ in blocks]
+    inner_err = jnp.zeros((k, n_cand), jnp.int32)
+    inner_n = jnp.zeros((k,), jnp.int32)
+    for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)):
         rows = [i for i, (_, b) in enumerate(layout.inner) if b == j]     # inner splits leaving j out
-        scored = known & (jnp.arange(len(cls)) >= w)                       # the body of the block
-        pred = predictions(z, inner_fits[jnp.asarray(rows)])                # (k - 1, cand, T)
+        scored = (cls >= 0) & (jnp.arange(len(cls)) >= w)                  # the body of the block
+        out = jnp.einsum("tf,irfo->irto", z, inner_fits[jnp.asarray(rows)])
+        pred = decide_all(out).reshape(len(rows), n_cand, len(cls))         # candidate = ridge * D + d
         wrong = ((pred != cls[None, None, :]) & scored[None, None, :]).sum(-1).astype(jnp.int32)
         folds = jnp.asarray([layout.inner[i][0] for i in rows])
         inner_err = inner_err.at[folds].add(wrong)
@@ -219,10 +210,17 @@ def _one(res, hyper, u, classes, *, layout: Layout, task: Task, readout: Readout
 
     # the choice per outer fold: the least pooled inner error; ties go to the later candidate
     chosen = n_cand - 1 - jnp.argmin(inner_err[:, ::-1], axis=-1)
-    ridge_of = jnp.arange(n_cand) // len(decisions)
-    folds = jnp.arange(layout.n_folds)
-    sel_readouts = outer_fits[folds, ridge_of[chosen]]                      # (k, F, C)
-    chosen_conf = sel_conf[folds, :, chosen]                                # (k, 2, C, C)
+    ridge, decision = chosen // len(decisions), chosen % len(decisions)
+    sel_readouts = _each(lambda a: solve_readout(a[0].gram, _pm1_cross(a[0]), a[1]),
+                         (outer_stats, ridges[ridge]), vectorize)              # (k, F, C)
+    chosen_conf = jnp.zeros((k, 2, c, c), jnp.int32)
+    for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)):
+        out = jnp.einsum("tf,kfo->kto", z, sel_readouts)
+        pred = jnp.take_along_axis(decide_all(out), decision[:, None, None], axis=1)[:, 0]   # (k, T)
+        cell = jnp.where(cls >= 0, cls * c, c * c)[None, :] + pred
+        counts = jax.vmap(lambda i: jnp.bincount(i, length=c * c + c))(cell)[:, :c * c].reshape(k, c, c)
+        test = (jnp.arange(k) == layout.fold[j])[:, None, None]
+        chosen_conf += jnp.stack([jnp.where(test, 0, counts), jnp.where(test, counts, 0)], axis=1).astype(jnp.int32)
     return paper_conf, chosen_conf, chosen, inner_err, inner_n, paper_readouts, sel_readouts
 
 
