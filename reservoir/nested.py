@@ -139,7 +139,8 @@ def make_layout(n: int, n_folds: int, inner_folds: int, washout: int) -> Layout:
     shortest = min(b - a for a, b in zip(starts[:-1], starts[1:]))
     if shortest <= washout:
         raise ReservoirConfigError(f"{n} samples: sub-blocks of {shortest} samples for {n_folds} folds x "
-                                   f"{per_fold} inner blocks leave nothing after a washout of {washout}")
+                                   f"{per_fold} inner blocks leave nothing after a washout of {washout}: "
+                                   "give fewer inner folds or folds, a shorter washout, or the paper's readout")
     inner = tuple((k, j) for k in range(n_folds) for j in range(len(fold)) if fold[j] != k)
     return Layout(tuple(starts), tuple(fold), n_folds, inner, washout)
 

@@ -17,7 +17,8 @@ def stores(tmp_path_factory):
         assert main(["generate", "--world", "maze64", "--steps", "2000", "--seed", str(seed), "--chunk-steps",
                      "1000", "--out", str(d / f"maze64_seed{seed}.zarr"), "--quiet"]) == 0
     assert main(["train", "--data", str(d / "maze64_seed0.zarr"), "--task", "location", "--seeds", "1",
-                 "--neurons", "8", "--folds", "2", "--out", str(d / "train"), "--quiet"]) == 0
+                 "--neurons", "8", "--folds", "2", "--readout", "paper", "--out", str(d / "train"),
+                 "--quiet"]) == 0       # 20 samples: too few for the nested selection's sub-blocks
     return d
 
 
