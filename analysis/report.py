@@ -53,7 +53,10 @@ READOUT_FINDINGS = (
     "cent of the samples the threshold sits just above the no-event target -1, so the noise of the "
     "outputs on no-event samples becomes false alarms (the false-alarm rates below). The paper does "
     "not give the event duration or the sensor noise, on which this depends; they are as specified "
-    "in the world files (3 resampled samples, sigma 0.02), not tuned. The selected readout chooses "
+    "in the world files (3 resampled samples, sigma 0.02), not tuned. How much it depends on them is "
+    "measured by `python bench/paper_rule.py` (exp. 1's corridor with one field changed, both readouts; "
+    "bench/results/paper-rule-cpu2.md): the paper's rule moves with the event duration and the noise "
+    "by tens of points, the selected readout stays within about a point. The selected readout chooses "
     "a threshold (or 'no event' as a class) and a ridge on the training folds alone.")
 
 

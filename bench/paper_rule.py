@@ -16,13 +16,11 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 STEPS = 120_000
 DURATIONS = (1, 2, 3, 5, 8)        # resampled samples (the shipped worlds: 3)
@@ -55,6 +53,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--out")
     args = parser.parse_args()
+    from results_table import emit    # bench/ is first on sys.path when run as a script ...
+    # ... and bench/reservoir.py would shadow the reservoir package: bench/ leaves the path
+    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
     os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
     from analysis.train import TrainConfig, load_task_data, train
     from reservoir.metrics import rates
