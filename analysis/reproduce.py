@@ -123,14 +123,6 @@ def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = Tr
             bar.update(steps)
 
 
-def _task(e: Experiment, data) -> tuple:
-    import reservoir as R
-
-    if e.task == "events":
-        return R.Task(int(data.attrs["n_events"]) + 1, reject=True), np.asarray(data["event"], np.int64)
-    return R.Task(int(data.attrs["n_locations"]), reject=False), np.asarray(data["location"], np.int64)
-
-
 def _train(store: Path, e: Experiment, seeds: int, arch, key: int, columns=None, prediction_seeds: int = 1):
     """``analysis.train.train`` (the nested readout and the paper's beside it) on one store,
     at the paper's spectral radius and the memoryless baseline."""
@@ -261,11 +253,14 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
     import reservoir as R
     from sim.dataset import open_dataset
 
+    from .train import load_task_data
+
     k = scale.kidnap
     e = EXPERIMENTS[k.train_experiment - 1]
-    data = open_dataset(dataset_path(out, e.world, scale.steps(e), 0))
-    task, classes = _task(e, data)
-    inputs = np.asarray(data["inputs"], np.float32)
+    store = dataset_path(out, e.world, scale.steps(e), 0)
+    data = open_dataset(store)
+    inputs, classes, n_classes, reject = load_task_data(store, e.task)   # the label checks of rcnav train
+    task = R.Task(n_classes, reject)
     res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
     readouts = R.fit_readouts(res, R.Hyperparameters(), inputs, classes, task)
     factor = int(data.attrs["resample_factor"])
