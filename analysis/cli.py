@@ -175,7 +175,10 @@ def cmd_train(args) -> int:
                   f"{row['paper_test_error_std']:.4f}")
     if nested:
         ridges = sorted({r["ridge"] for r in result.selection})
-        print(f"chosen on the training folds: ridge in {ridges} (selection.csv)")
+        scalings = sorted({r["input_scaling"] for r in result.selection})
+        print(f"chosen on the training folds: ridge in {ridges}"
+              + (f", input scaling in {scalings}" if config.select_input_scaling is not None else "")
+              + " (selection.csv)")
     print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz, predictions.npz"
           + (", selection.csv" if nested else ""))
     return 0
@@ -304,6 +307,9 @@ def parser() -> argparse.ArgumentParser:
                    help="nested: inner folds per outer fold, at least (default 5)")
     t.add_argument("--washout", type=_nonneg_int,
                    help="nested: samples after each sub-block boundary kept out of fits (default 5)")
+    t.add_argument("--select-input-scaling", dest="select_input_scaling", type=_floats,
+                   help="nested: input scalings the selected readout chooses from on the training folds, "
+                        "comma-separated (each is one more harvest; default: the grid's)")
     t.add_argument("--chunk", type=_positive_int, help="samples harvested at once (default 4096; paper readout)")
     t.add_argument("--out", required=True, help="output folder")
     t.add_argument("--overwrite", action="store_true", default=False)

@@ -31,8 +31,9 @@ DEVIATIONS = [
     "samples keeps -1.",
     "Readout: least squares in float64 with a jitter of 1e-13 of the mean diagonal (1e-8 when that "
     "factorisation fails); the paper gives no regularisation. Both readouts are reported: the paper's "
-    "exact method, and rcnav's (+-1 targets; ridge from {0, 1e-6 .. 1} and, for events, the decision -- "
-    "no event below a threshold in {-0.8 .. 0.4}, or 'no event' as a class -- chosen by nested "
+    "exact method, and rcnav's (+-1 targets; ridge from {0, 1e-6 .. 1}, the input scaling from "
+    "{1, 0.5, 0.25, 0.125} (the paper's 1 and three halvings; one harvest each) and, for events, the "
+    "decision -- no event below a threshold in {-0.8 .. 0.4}, or 'no event' as a class -- chosen by nested "
     "cross-validation on the training folds: each outer fold cut into sub-blocks, at least 5 inner "
     "folds per outer fold, 5 samples of washout after each sub-block boundary kept out of the fits).",
     "Kidnapping: repeated moves between locations 27 and 54 on fresh trajectories (the paper: once, "
@@ -57,7 +58,7 @@ READOUT_FINDINGS = (
     "measured by `python bench/paper_rule.py` (exp. 1's corridor with one field changed, both readouts; "
     "bench/results/paper-rule-cpu2.md): the paper's rule moves with the event duration and the noise "
     "by tens of points, the selected readout stays within about a point. The selected readout chooses "
-    "a threshold (or 'no event' as a class) and a ridge on the training folds alone.")
+    "a threshold (or 'no event' as a class), a ridge and the input scaling on the training folds alone.")
 
 
 def _pct(x) -> str:
@@ -103,8 +104,8 @@ def table1_markdown(rows: list[dict], trajectories: int, seeds: int) -> str:
             if trajectories > 1 else ", one trajectory")
     lines = [f"Table 1 (reproduced): mean ± sd over {seeds} reservoirs{over}. *paper's readout*: the paper's "
              "exact method (fisher targets, no regularisation, 'no event' when every output is negative); "
-             "*selected*: rcnav's readout (+-1 targets, ridge and event decision chosen by nested "
-             "cross-validation on the training folds). The memoryless baseline (spectral radius 0) goes "
+             "*selected*: rcnav's readout (+-1 targets; ridge, input scaling and event decision chosen by "
+             "nested cross-validation on the training folds). The memoryless baseline (spectral radius 0) goes "
              "through each readout.", "",
              "| exp. | world | task | samples | paper's figure: test (train) | paper's readout: test | train | "
              "memoryless | selected: test | train | memoryless | 'no event' error | mean distance [m] | "
@@ -144,12 +145,17 @@ def detection_markdown(rows: list[dict]) -> str:
 
 def selection_markdown(rows: list[dict]) -> str:
     lines = ["What the nested selection chose (share of the (reservoir, outer fold) choices at the paper's "
-             "spectral radius, over all trajectories):", "", "| exp. | ridges | decisions |", "|---:|---|---|"]
+             "spectral radius, over all trajectories):", "", "| exp. | ridges | input scalings | decisions |",
+             "|---:|---|---|---|"]
+
+    def shares(r, prefix):
+        picked = [(k[len(prefix):].strip(), v) for k, v in r["selection"].items() if k.startswith(prefix)]
+        return ", ".join(f"{k}: {v:.0%}" for k, v in sorted(picked, key=lambda kv: -float(kv[0])))
+
     for r in rows:
-        ridges = ", ".join(f"{k.split()[1]}: {v:.0%}" for k, v in sorted(
-            ((k, v) for k, v in r["selection"].items() if k.startswith("ridge")), key=lambda kv: float(kv[0].split()[1])))
-        decisions = ", ".join(f"{k}: {v:.0%}" for k, v in r["selection"].items() if not k.startswith("ridge"))
-        lines.append(f"| {r['experiment']} | {ridges} | {decisions} |")
+        decisions = ", ".join(f"{k}: {v:.0%}" for k, v in r["selection"].items()
+                              if not k.startswith(("ridge", "input scaling")))
+        lines.append(f"| {r['experiment']} | {shares(r, 'ridge')} | {shares(r, 'input scaling')} | {decisions} |")
     return "\n".join(lines) + "\n"
 
 

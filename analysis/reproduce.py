@@ -30,6 +30,9 @@ VIDEO_FRAMES = 600          # per video: 20 s at 30 frames/s, a frame per resamp
 
 
 READOUTS = ("paper", "selected")     # the paper's exact readout; rcnav's nested-selected one
+# what the selected readout chooses the input scaling from, on the training folds: the paper's
+# value and three halvings (a log-2 grid below it; each is one more harvest per reservoir)
+SELECTED_INPUT_SCALINGS = (1.0, 0.5, 0.25, 0.125)
 
 
 @dataclasses.dataclass
@@ -132,7 +135,8 @@ def _train(store: Path, e: Experiment, seeds: int, arch, key: int, columns=None,
     if columns is not None:
         data = TaskData(data.inputs[:, columns], *data[1:])
     config = TrainConfig(task=e.task, seeds=seeds, folds=e.folds, key=key, neurons=arch.n_neurons,
-                         spectral_radius=(PAPER_RADIUS, BASELINE_RADIUS), readout="nested")
+                         spectral_radius=(PAPER_RADIUS, BASELINE_RADIUS), readout="nested",
+                         select_input_scaling=SELECTED_INPUT_SCALINGS)
     return data, train(data, config, prediction_seeds=prediction_seeds)
 
 
@@ -199,7 +203,8 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
                 detection[name]["false_alarms_per_traverse"].append(figs["false_alarms_per_traverse"])
         for row in result.selection:
             if row["spectral_radius"] == np.float32(PAPER_RADIUS):
-                for label in (f"ridge {row['ridge']:g}", _decision_label(row)):
+                for label in (f"ridge {row['ridge']:g}", _decision_label(row),
+                              f"input scaling {row['input_scaling']:g}"):
                     choices[label] = choices.get(label, 0) + 1
         predicted, outputs = result.predictions["predicted"], result.predictions["outputs"]
         pose = np.asarray(open_dataset(store)["pose"])

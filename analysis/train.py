@@ -12,8 +12,9 @@ contiguous folds. Written to the output folder:
 - ``confusion.npz``: the counts [grid point, seed, fold, train/test, true, predicted]
   (``confusion`` of the reported readout; with ``readout = "nested"`` also
   ``paper_confusion``, the paper's exact readout on the same folds);
-- ``selection.csv`` (nested readout): per grid point, seed and outer fold the chosen ridge
-  and decision, chosen on the training folds only, and its inner-fold error;
+- ``selection.csv`` (nested readout): per grid point, seed and outer fold the chosen ridge,
+  decision and (with ``select_input_scaling``) input scaling, chosen on the training folds
+  only, and its inner-fold error;
 - ``predictions.npz``: seed 0's cross-validated class and outputs per sample at the first
   grid point (``rcnav render --predictions`` draws them).
 
@@ -65,6 +66,9 @@ class TrainConfig:
     readout: str = "nested"
     inner_folds: int = 5                 # nested: inner folds per outer fold, at least
     washout: int = 5                     # nested: samples after each sub-block boundary left out
+    # nested: input scalings the selected readout chooses from on the training folds (each one
+    # more harvest); None keeps the grid's. The paper's readout stays at the grid's values.
+    select_input_scaling: tuple[float, ...] | None = None
 
     def validate(self) -> "TrainConfig":
         if self.task not in TASKS:
@@ -86,8 +90,9 @@ class TrainConfig:
         """The candidates of the nested selection (its ridge grid from ``ridge`` if given)."""
         from reservoir.nested import RIDGES, Readout
         import reservoir as R
+        scalings = None if self.select_input_scaling is None else tuple(self.select_input_scaling)
         readout = Readout(ridges=tuple(self.ridge) if self.ridge is not None else RIDGES,
-                          inner_folds=self.inner_folds, washout=self.washout)
+                          inner_folds=self.inner_folds, washout=self.washout, input_scalings=scalings)
         try:
             return readout.validate(R.Task(2, reject=self.task == "events"))
         except R.ReservoirConfigError as exc:
@@ -215,8 +220,11 @@ def selection_rows(grid, result) -> list[dict]:
             for fold in range(k):
                 c = int(result.chosen[i, seed, fold])
                 n = int(result.inner_samples[i, seed, fold])
-                rows.append({**{f: v for f, v in points[i].items() if f != "ridge"}, "seed": seed, "fold": fold,
-                             **result.candidates[c],
+                values = {f: v for f, v in points[i].items() if f != "ridge"}
+                if result.reservoir_chosen is not None:
+                    picked = result.reservoir_candidates[i][int(result.reservoir_chosen[i, seed, fold])]
+                    values.update({f: float(f"{v:.7g}") for f, v in picked.items()})
+                rows.append({**values, "seed": seed, "fold": fold, **result.candidates[c],
                              "inner_error": float(result.inner_error[i, seed, fold, c]) / max(n, 1),
                              "inner_samples": n})
     return rows

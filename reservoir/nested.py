@@ -22,6 +22,12 @@ reservoir is harvested once. The paper's readout is fitted on whole outer traini
 
 Candidates are scored by their pooled inner error (ties: the later candidate, i.e. the
 larger ridge); the outer test error of the chosen candidate is reported.
+
+Reservoir hyperparameters (``input_scalings``, ``leak_rates``) can be chosen the same way:
+each of their combinations is harvested (one harvest each, the same reservoirs), its best
+readout candidate found as above, and per (reservoir, outer fold) the combination with the
+least pooled inner error is kept (ties: the earlier combination, the paper's values come
+first by default). The paper's readout stays at the grid point's own values.
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .config import Hyperparameters, ReservoirConfigError
+from .config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
 from .network import Reservoir, harvest
 from .readout import (FoldStatistics, Task, block_confusion, block_statistics, fisher_values, solve_readout,
@@ -51,12 +57,22 @@ class Readout(NamedTuple):
     no_event_class: events: also try "no event" as one more winner-take-all class.
     inner_folds: at least this many inner folds per outer fold (>= 2).
     washout: samples at the start of each sub-block kept out of fits and inner scores.
+    input_scalings, leak_rates: reservoir hyperparameters chosen on the inner folds too
+      (each combination is one more harvest); ``None`` keeps the grid point's value.
     """
     ridges: tuple[float, ...] = RIDGES
     thresholds: tuple[float, ...] = THRESHOLDS
     no_event_class: bool = True
     inner_folds: int = 5
     washout: int = 5
+    input_scalings: tuple[float, ...] | None = None
+    leak_rates: tuple[float, ...] | None = None
+
+    def reservoir_candidates(self, point: Hyperparameters) -> list[dict]:
+        """The (input_scaling, leak_rate) combinations tried at grid ``point`` (scalars)."""
+        scalings = self.input_scalings if self.input_scalings is not None else (float(point.input_scaling),)
+        leaks = self.leak_rates if self.leak_rates is not None else (float(point.leak_rate),)
+        return [{"input_scaling": float(s), "leak_rate": float(a)} for s in scalings for a in leaks]
 
     def decisions(self, task: Task) -> tuple[tuple[str, float], ...]:
         """The decision rules tried: ("threshold", t), ("class", 0) for events; ("wta", 0)."""
@@ -82,6 +98,11 @@ class Readout(NamedTuple):
             raise ReservoirConfigError(f"inner_folds = {self.inner_folds!r}: must be >= 2")
         if self.washout < 0:
             raise ReservoirConfigError(f"washout = {self.washout!r}: must be >= 0")
+        for name, values in (("input_scaling", self.input_scalings), ("leak_rate", self.leak_rates)):
+            if values is not None and not values:
+                raise ReservoirConfigError(f"{name} = (): give at least one candidate, or None for the grid's")
+            for v in values or ():
+                validate_hyperparameters(Hyperparameters(**{name: v}))
         return self
 
 
@@ -236,6 +257,8 @@ class NestedResult(NamedTuple):
     readouts: np.ndarray             # (H, S, k, N + 1, n_classes) of the selected candidate
     candidates: list                 # [{"ridge", "decision", "threshold"}]
     layout: Layout
+    reservoir_chosen: np.ndarray | None = None   # (H, S, k) index into ``reservoir_candidates``
+    reservoir_candidates: list | None = None     # per grid point: [{"input_scaling", "leak_rate"}]
 
 
 @lru_cache(maxsize=32)
@@ -251,6 +274,34 @@ def _program(mesh, layout: Layout, task: Task, readout: Readout, vectorize: bool
                                  check_vma=False))
 
 
+def _expand(grid: Hyperparameters, readout: Readout) -> tuple[Hyperparameters, list, list, list]:
+    """The harvested points: per grid point its reservoir candidates, then (when they do not
+    hold it) the point itself for the paper's readout. Returns (points, rows of each grid
+    point's candidates' indices, index of each grid point's own values)."""
+    fields = Hyperparameters._fields
+    values = [np.asarray(v, np.float32) for v in grid]
+    points, rows, own, candidates = [], [], [], []
+    for h in range(len(values[0])):
+        point = Hyperparameters(*(float(v[h]) for v in values))
+        cands = readout.reservoir_candidates(point)
+        candidates.append(cands)
+        idx = []
+        for c in cands:
+            idx.append(len(points))
+            points.append(point._replace(**c))
+        key = lambda q: (np.float32(q.input_scaling), np.float32(q.leak_rate))   # noqa: E731
+        same = [i for i in idx if key(points[i]) == key(point)]
+        if same:
+            own.append(same[0])
+        else:
+            own.append(len(points))
+            points.append(point)
+        rows.append(idx)
+    stacked = Hyperparameters(*(jnp.asarray(np.array([getattr(p, f) for p in points], np.float32))
+                                for f in fields))
+    return stacked, rows, own, candidates
+
+
 def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
                           classes: np.ndarray, task: Task, n_folds: int, readout: Readout = Readout(),
                           vectorize: bool | None = None) -> NestedResult:
@@ -258,7 +309,8 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
 
     Args:
       reservoirs: S reservoirs (leading seed axis); hyper: scalars or (H,) grid leaves (their
-        ridge is the paper readout's; the selected readout's ridge comes from ``readout``).
+        ridge is the paper readout's; the selected readout's ridge comes from ``readout``, and
+        so do its input scaling and leak rate when ``readout`` gives candidates for them).
       inputs: (T, n_inputs); classes: (T,) int in [-1, n_classes), -1 = unknown (ignored).
       n_folds: outer folds; readout: the candidates and the inner layout.
 
@@ -269,20 +321,44 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     readout.validate(task)
     layout = make_layout(len(classes), n_folds, readout.inner_folds, readout.washout)
     grid = as_grid(hyper)
+    points, rows, own, res_candidates = _expand(grid, readout)
     mesh = seed_mesh()
     reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
     vectorize = default_vectorize() if vectorize is None else vectorize
     program = _program(mesh, layout, task, readout, vectorize)
     with jax.enable_x64(True):
-        out = program(reservoirs, grid, jnp.asarray(inputs), jnp.asarray(classes))
+        out = program(reservoirs, points, jnp.asarray(inputs), jnp.asarray(classes))
     paper_conf, conf, chosen, inner_err, inner_n, paper_w, sel_w = (np.asarray(x)[:, :n_seeds] for x in out)
+    # per grid point, (seed, fold): the reservoir candidate whose chosen readout candidate has
+    # the least pooled inner error (ties: the earlier candidate)
+    best = np.take_along_axis(inner_err, chosen[..., None], axis=-1)[..., 0]       # (P, S, k)
+    picks = np.stack([np.argmin(best[r], axis=0) for r in rows])                    # (H, S, k)
+    index = np.stack([np.asarray(r)[p] for r, p in zip(rows, picks)])              # (H, S, k) -> P
+
+    def gather(x):
+        s_idx, k_idx = np.meshgrid(np.arange(x.shape[1]), np.arange(x.shape[2]), indexing="ij")
+        return x[index, s_idx[None], k_idx[None]]
+
+    own = np.asarray(own)
     weights = reservoirs.w_unit.shape[-1] + 1
     paper_train = len(classes) - max(np.diff(fold_bounds(len(classes), n_folds)))
-    if not warn_underdetermined(paper_train, weights, grid.ridge):
-        chosen_ridges = np.asarray([c["ridge"] for c in readout.candidates(task)])[chosen]
+    chosen_h = gather(chosen)
+    if not warn_underdetermined(paper_train, weights, np.asarray(grid.ridge)):
+        chosen_ridges = np.asarray([c["ridge"] for c in readout.candidates(task)])[chosen_h]
         warn_underdetermined(paper_train - layout.washout * layout.n_blocks, weights, chosen_ridges)
-    return NestedResult(paper_conf.astype(np.int64), conf.astype(np.int64), chosen, inner_err, inner_n,
-                        paper_w, sel_w, readout.candidates(task), layout)
+    return NestedResult(paper_conf[own].astype(np.int64), gather(conf).astype(np.int64), chosen_h,
+                        gather(inner_err), gather(inner_n), paper_w[own], gather(sel_w),
+                        readout.candidates(task), layout, picks, res_candidates)
+
+
+def selected_point(result: NestedResult, hyper: Hyperparameters, point: int, seed: int, fold: int
+                   ) -> Hyperparameters:
+    """The hyperparameters (scalars) that (``seed``, ``fold``) of grid ``point`` was scored with."""
+    grid = as_grid(hyper)
+    base = Hyperparameters(*(float(np.asarray(v)[point]) for v in grid))
+    if result.reservoir_chosen is None:
+        return base
+    return base._replace(**result.reservoir_candidates[point][int(result.reservoir_chosen[point, seed, fold])])
 
 
 def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
@@ -292,9 +368,16 @@ def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyp
     from .crossval import predict
 
     bounds = fold_bounds(len(inputs), result.layout.n_folds)
+    n_seeds = result.readouts.shape[1]
     outs, classes = [], []
     for k in range(result.layout.n_folds):
-        out, _ = predict(reservoirs, hyper, inputs, result.readouts[point, :, k], Task(task.n_classes, False))
+        out = np.zeros((n_seeds, len(inputs), result.readouts.shape[-1]), np.float64)
+        by_point: dict = {}
+        for s in range(n_seeds):             # seeds scored with the same hyperparameters together
+            by_point.setdefault(selected_point(result, hyper, point, s, k), []).append(s)
+        for h, seeds in by_point.items():
+            picked = jax.tree.map(lambda x: x[np.asarray(seeds)], reservoirs)
+            out[seeds], _ = predict(picked, h, inputs, result.readouts[point, seeds, k], Task(task.n_classes, False))
         out = out[:, bounds[k]:bounds[k + 1]]
         picks = [result.candidates[int(i)] for i in result.chosen[point, :, k]]
         cls = np.stack([np.asarray(decide(o, p["decision"], p["threshold"], task)) for o, p in zip(out, picks)])
@@ -311,4 +394,4 @@ def paper_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperp
 
 
 __all__ = ["Readout", "NestedResult", "Layout", "decide", "make_layout", "nested_cross_validate",
-           "selected_predictions", "paper_predictions"]
+           "selected_predictions", "selected_point", "paper_predictions"]

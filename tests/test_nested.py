@@ -192,3 +192,48 @@ def test_layout_keeps_inner_training_sets_large():
         assert len(layout.fold) % k == 0 and layout.starts[-1] == n
     with pytest.raises(R.ReservoirConfigError, match="washout"):
         make_layout(40, 3, 5, 10)
+
+
+@pytest.mark.slow
+def test_input_scaling_chosen_as_separate_runs_would_choose_it():
+    """Selecting the input scaling on the inner folds equals running the nested selection once
+    per scaling and keeping, per (reservoir, outer fold), the scaling whose chosen candidate
+    has the least pooled inner error (ties: the earlier one); the paper's readout stays at
+    the grid's own scaling."""
+    u, c = event_data(900, seed=7)
+    task = R.Task(3, True)
+    scalings = (1.0, 0.25, 3.0)
+    res = R.make_reservoirs(jax.random.PRNGKey(4), 3, N_IN, R.Architecture(n_neurons=30))
+    readout = Readout(ridges=(0.0, 1e-2), thresholds=(-0.5, 0.0), inner_folds=4)
+    grid = R.hyperparameter_grid(spectral_radius=[0.95, 0.0], input_scaling=[2.0])
+    picked = nested_cross_validate(res, grid, u, c, task, 3, readout._replace(input_scalings=scalings))
+    for h, radius in enumerate((0.95, 0.0)):
+        runs = [nested_cross_validate(res, R.Hyperparameters(spectral_radius=radius, input_scaling=s),
+                                      u, c, task, 3, readout) for s in scalings]
+        best = np.stack([np.take_along_axis(r.inner_error[0], r.chosen[0][..., None], -1)[..., 0] for r in runs])
+        expect = np.argmin(best, axis=0)                                        # (S, k)
+        np.testing.assert_array_equal(picked.reservoir_chosen[h], expect)
+        for s in range(3):
+            for k in range(3):
+                run = runs[expect[s, k]]
+                np.testing.assert_array_equal(picked.confusion[h, s, k], run.confusion[0, s, k])
+                np.testing.assert_array_equal(picked.chosen[h, s, k], run.chosen[0, s, k])
+        own = nested_cross_validate(res, R.Hyperparameters(spectral_radius=radius, input_scaling=2.0),
+                                    u, c, task, 3, readout)
+        np.testing.assert_array_equal(picked.paper_confusion[h], own.paper_confusion[0])
+    assert [c["input_scaling"] for c in picked.reservoir_candidates[0]] == list(scalings)
+    assert len(set(picked.reservoir_chosen.ravel())) > 1           # the data make it a real choice
+
+
+@pytest.mark.slow
+def test_input_scaling_choice_never_sees_the_test_fold():
+    u, c = event_data(900, seed=4)
+    planted = c.copy()
+    planted[:300] = np.where(u[:300, 3] > 0.8, 1, 0)
+    readout = Readout(ridges=(0.0, 1e-2), thresholds=(-0.5, 0.0), input_scalings=(1.0, 0.3, 3.0))
+    res = R.make_reservoirs(jax.random.PRNGKey(0), 3, N_IN, R.Architecture(n_neurons=30))
+    task = R.Task(3, True)
+    a = nested_cross_validate(res, R.Hyperparameters(), u, c, task, 3, readout)
+    b = nested_cross_validate(res, R.Hyperparameters(), u, planted, task, 3, readout)
+    np.testing.assert_array_equal(a.reservoir_chosen[:, :, 0], b.reservoir_chosen[:, :, 0])
+    np.testing.assert_array_equal(a.readouts[:, :, 0], b.readouts[:, :, 0])
