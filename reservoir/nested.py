@@ -266,7 +266,9 @@ def _program(mesh, layout: Layout, task: Task, readout: Readout, vectorize: bool
     fn = partial(_one, layout=layout, task=task, readout=readout, vectorize=vectorize)
 
     def batch(res, grid, u, classes):
-        return _each(lambda h: _each(lambda r: fn(r, h, u, classes), res, vectorize), grid, vectorize)
+        # grid points one after another: vmapped, the inner fits of every point would be in
+        # memory at once (points x seeds x inner splits x ridges x (N + 1)^2 float64)
+        return _each(lambda h: _each(lambda r: fn(r, h, u, classes), res, vectorize), grid, False)
 
     s, r, hs = jax.sharding.PartitionSpec("seeds"), jax.sharding.PartitionSpec(), \
         jax.sharding.PartitionSpec(None, "seeds")
