@@ -238,6 +238,24 @@ def cmd_check(args) -> int:
     return 1 if bad else 0
 
 
+def cmd_explore(args) -> int:
+    from sim.dataset import open_dataset
+    from sim.exploration import exploration_figures, format_figures
+
+    for store in args.stores:
+        data = open_dataset(store)
+        figures = data.attrs.get("exploration")
+        if figures is None:          # a store finished before the figures were written with it
+            missing = [k for k in ("location", "pose", "contact") if k not in data.arrays]
+            if missing:
+                raise UserError(f"store {store!r}: has no {missing[0]!r} array, so its exploration "
+                                "cannot be measured")
+            figures = exploration_figures(*(data[k] for k in ("location", "pose", "contact")),
+                                          int(data.attrs.get("n_locations", 0)))
+        print(f"{store}: {format_figures(figures)}")
+    return 0
+
+
 def cmd_import(args) -> int:
     from analysis.import_data import import_arrays
 
@@ -345,6 +363,11 @@ def parser() -> argparse.ArgumentParser:
                                      "completeness (exit 1 if any is unsound)")
     c.add_argument("stores", nargs="+")
     c.set_defaults(run=cmd_check)
+
+    x = sub.add_parser("explore", help="how well each store's trajectory explores its world: locations "
+                                       "visited per third, loitering, touches, effective locations")
+    x.add_argument("stores", nargs="+")
+    x.set_defaults(run=cmd_explore)
 
     i = sub.add_parser("import", help="NumPy .npz or MATLAB .mat arrays -> a store rcnav train reads")
     i.add_argument("source")

@@ -15,8 +15,20 @@ DEVIATIONS = [
     "authors' own simulator [3]; world sizes, cell size (0.2 m), robot radius 0.1 m, speed 0.2 m/s, "
     "control period 0.02 s, sensor range 1.5 m and noise (sigma 0.02 on normalised distances) are our "
     "choices: the paper does not give them.",
-    "Controller: a right-wall follower with a short wall memory, not the paper's learned controller "
-    "(sec. 3); it keeps the robot moving through the whole maze.",
+    "Controller: a reactive wall follower, not the paper's learned controller (sec. 3): it follows one "
+    "side's wall and switches side when a leaky integral of its own steering shows it circling a wall "
+    "island (-300 degrees, time constant 2,000 steps) and at random (once per 20,000 steps on average, "
+    "drawing a lane of 0 to 0.2 m extra wall distance), so it tours mazes with loops and open rooms too "
+    "(bench/explore_suite.py). Until issue 17 it followed the right wall only, which circles the first "
+    "island it meets in a maze with loops.",
+    "exp. 5 world (`maze64_moving`), revised in issue 17 by geometric rules before any reservoir was "
+    "trained on it: 11 patrols at 0.04 m/s as before, now 0.14 m boxes (were 0.2 m) flush with one side "
+    "wall, so 0.46 m stay free beside each (the robot's diameter plus twice its 0.12 m safe distance is "
+    "0.44 m; the 0.2 m boxes on the corridor's centre line left two 0.2 m gaps, which no box could be "
+    "passed through), on straight runs cut back so that no patrol ends in a dead-end room (5 of 11 "
+    "did). Before: the robot was shut in behind box 9 for 18.5 % of exp. 5's samples, 10 locations never "
+    "visited, test error 89.1 % (paper's readout) / 16.1 % (selected) with a memoryless baseline at "
+    "19.9 %; after: the Table 1 and Exploration sections above.",
     "Worlds: the paper's figures are redrawn as text layouts (frozen specs, `rcnav worlds`); the "
     "64- and 29-point label sets are placed by us; a location label is the geodesically nearest point.",
     "Events: four directed lines in the corridor world; an event label lasts a fixed number of control "
@@ -159,6 +171,25 @@ def selection_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def exploration_markdown(results) -> str:
+    """The explorer's figures per experiment (sim.exploration), mean over trajectories."""
+    lines = ["Exploration (per dataset, mean over trajectories; written with each store, `rcnav explore`): "
+             "locations visited in the whole run and the fewest in any third; loitering = samples in a "
+             "window of 20 whose positions all stay within 1 m of the window's mean; touches = samples "
+             "with a touch; effective locations = exp(occupancy entropy).", "",
+             "| exp. | world | locations | visited | fewest in a third | loitering | touches | effective locations |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for r in results:
+        ex = r.exploration
+        if not ex:
+            continue
+        mean = lambda k: float(np.mean([f[k] for f in ex]))   # noqa: E731
+        lines.append(f"| {r.experiment.id} | {r.experiment.world} | {ex[0]['n_locations']} | {mean('visited'):.1f} | "
+                     f"{min(min(f['visited_per_third']) for f in ex)} | {100 * mean('loitering'):.1f} % | "
+                     f"{100 * mean('touches'):.1f} % | {mean('effective_locations'):.1f} |")
+    return "\n".join(lines) + "\n"
+
+
 def ablation_markdown(rows: list[dict]) -> str:
     lines = ["Distance-only ablation (test error, mean ± sd over reservoirs, trajectory 0):", "",
              "| exp. | all 35 inputs | 17 distances | difference |", "|---:|---:|---:|---:|"]
@@ -206,6 +237,7 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
              f"{trajectories} trajectory seed(s) per experiment.", "",
              "## Table 1", "", table1_markdown(rows, trajectories, seeds),
              "## Readouts", "", READOUT_FINDINGS, "", detection_markdown(rows), selection_markdown(rows),
+             "## Exploration", "", exploration_markdown(results),
              "## Targets", "", "| target | met | measured |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else '**no**'} | {value} |" for name, ok, value in checks]
     lines += ["", "## Figures", "",

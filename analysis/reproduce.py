@@ -48,6 +48,7 @@ class ExperimentResult:
     selection: dict            # the chosen ridges and decisions: value -> share of (seed, fold) choices
     figure_data: dict          # what the figures of this experiment draw (trajectory 0, seed 0)
     warnings: list = dataclasses.field(default_factory=list)   # underdetermined fits, one line each
+    exploration: list = dataclasses.field(default_factory=list)  # per trajectory (sim.exploration)
 
     @property
     def train(self) -> np.ndarray:
@@ -153,7 +154,20 @@ def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajector
     with underdetermined_warnings(found):
         result = _run_experiment(out, e, scale, seeds, trajectories, arch, key)
     result.warnings = found
+    result.exploration = [exploration_of(dataset_path(out, e.world, scale.steps(e), t)) for t in range(trajectories)]
     return result
+
+
+def exploration_of(store: Path) -> dict:
+    """The exploration figures written with a store (measured now for a store finished before
+    they were written)."""
+    from sim.dataset import open_dataset
+    from sim.exploration import exploration_figures
+
+    data = open_dataset(store)
+    if "exploration" in data.attrs:
+        return data.attrs["exploration"]
+    return exploration_figures(data["location"], data["pose"], data["contact"], int(data.attrs["n_locations"]))
 
 
 @contextlib.contextmanager

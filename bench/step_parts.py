@@ -124,7 +124,7 @@ def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
     def agent(c):
         s, pose, *readings = c
         s, qvel, wheels, record = A.agent_step(jnp, p, config.controller, s, pose, *readings[:3],
-                                               zeros, jnp.float32(0.0), readings[3], None)
+                                               zeros, jnp.float32(0.0), jnp.float32(1.0), readings[3], None)
         return (s, pose + 1e-6 * qvel, *readings)
     poses = data.qpos[:, ids.qpos_adr]
     obstacles = data.mocap_pos[:, ids.obstacle_mocap]

@@ -79,3 +79,78 @@ def labmaze_layout(height: int, width: int, seed: int, max_rooms: int = 4) -> li
                               spawns_per_room=0, objects_per_room=0, simplify=True)
     rows = str(maze.entity_layer).strip("\n").split("\n")
     return ["".join(WALL if ch == "*" else FLOOR for ch in row) for row in rows]
+
+
+def loop_maze(rooms_y: int, rooms_x: int, seed: int, loops: int) -> list[str]:
+    """A perfect maze with ``loops`` extra passages (walls between two rooms opened at
+    random), so that its walls form islands: a compact grid as :func:`perfect_maze`'s."""
+    grid = [list(r) for r in perfect_maze(rooms_y, rooms_x, seed)]
+    walls = [(i, j) for i in range(1, 2 * rooms_y) for j in range(1, 2 * rooms_x)
+             if (i + j) % 2 == 1 and grid[i][j] == WALL]
+    if loops > len(walls):
+        raise ValueError(f"loops = {loops}: a {rooms_y} x {rooms_x} maze has only {len(walls)} inner walls")
+    for k in np.random.RandomState(seed + 1).permutation(len(walls))[:loops]:
+        i, j = walls[k]
+        grid[i][j] = FLOOR
+    return ["".join(r) for r in grid]
+
+
+# Hand-written compact mazes with loops (rooms at odd/odd cells): a ring round a block of
+# walls, a figure of eight, and a grid of pillars (an open hall).
+HAND_MAZES = {
+    "ring": ["#########",
+             "#.......#",
+             "#.#####.#",
+             "#.#####.#",
+             "#.#####.#",
+             "#.......#",
+             "#########"],
+    "eight": ["###########",
+              "#.........#",
+              "#.###.###.#",
+              "#.###.###.#",
+              "#.###.###.#",
+              "#.........#",
+              "#.###.#####",
+              "#.....#####",
+              "###########"],
+    "pillars": ["###########",
+                "#.........#",
+                "#.#.#.#.#.#",
+                "#.........#",
+                "#.#.#.#.#.#",
+                "#.........#",
+                "###########"],
+}
+
+
+def maze_spec(name: str, compact: list[str], start_location: int = 0):
+    """A world of an expanded compact maze with maze64's dimensions (0.6 m rooms and
+    passages, 0.2 m walls, a location point at every room), robot and sensors."""
+    from .spec import parse_world
+
+    return parse_world({"name": name, "cell_size": 0.2, "timestep": 0.02, "wall_height": 0.3,
+                        "layout": "\n".join(expand(compact)),
+                        "robot": {"radius": 0.1, "speed": 0.2, "max_turn_deg": 15.0,
+                                  "start_location": start_location, "start_heading_deg": 0.0},
+                        "sensors": {"range": 1.5, "noise_sigma": 0.02}}, name)
+
+
+SUITE_SIZES = ((11, 11, 2), (15, 15, 3), (19, 19, 4), (23, 23, 6))   # labmaze height, width, max rooms
+
+
+def suite(per_size: int = 5) -> dict:
+    """Worlds nobody tuned the explorer on: labmaze layouts by seed (``per_size`` for each of
+    ``SUITE_SIZES``, seeds 0, 1, ...; rooms, loops and open areas), the hand-written loop
+    mazes and two random loop mazes. Name -> WorldSpec."""
+    worlds = {}
+    for h, w, rooms in SUITE_SIZES:
+        for seed in range(per_size):
+            worlds[f"labmaze{h}x{w}_s{seed}"] = maze_spec(f"labmaze{h}x{w}_s{seed}",
+                                                         labmaze_layout(h, w, seed, max_rooms=rooms))
+    for name, compact in HAND_MAZES.items():
+        worlds[name] = maze_spec(name, compact)
+    for rooms, loops in ((7, 2), (7, 6)):
+        worlds[f"loops{rooms}x{rooms}_{loops}"] = maze_spec(f"loops{rooms}x{rooms}_{loops}",
+                                                            loop_maze(rooms, rooms, 3, loops))
+    return worlds

@@ -69,8 +69,9 @@ class ObstacleSpec:
 
     ``blink``: stands at ``p0``; appears and disappears after exponentially distributed
     intervals of mean ``mean_interval_steps``; never appears within ``clearance`` of the robot.
-    ``patrol``: moves back and forth between ``p0`` and ``p1`` at ``speed``; pauses while the
-    robot is within ``clearance`` of it, so it never pushes the robot.
+    ``patrol``: moves back and forth between ``p0`` and ``p1`` at ``speed``; one that would move
+    towards the robot while the robot is within ``clearance`` of it turns back instead (and
+    waits where it cannot), so it never pushes the robot (``sim.dynamics.obstacle_step``).
     """
     kind: str
     p0: tuple[float, float]

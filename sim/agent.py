@@ -16,8 +16,11 @@ from .xputil import clip
 
 class AgentState(NamedTuple):
     """The non-physics carry of a rollout."""
-    wander: object          # () OU steering state [deg]
-    wall_memory: object     # () int32 steps since the right wall was last seen
+    wander: object          # () OU steering state [deg]          (controller.ExplorerState)
+    wall_memory: object     # () int32 steps since the followed wall was last seen
+    side: object            # () float32 +1: the right wall is followed, -1: the left
+    turned: object          # () float32 leaky integral of the steering [deg]
+    lane: object            # () float32 extra follow distance [m]
     event_id: object        # () int32 last event started
     event_timer: object     # () int32 steps its label still lasts
     target_timer: object    # (nT,) int32 refractory countdown, 0 = target in place
@@ -43,7 +46,7 @@ class StepRecord(NamedTuple):
 def initial_state(xp, p: WorldParams, xy) -> AgentState:
     n_t, n_k = p.target_xy.shape[0], p.obstacle_p0.shape[0]
     return AgentState(
-        wander=xp.zeros((), xp.float32), wall_memory=xp.zeros((), xp.int32), event_id=xp.zeros((), xp.int32),
+        **controller.initial_explorer(xp)._asdict(), event_id=xp.zeros((), xp.int32),
         event_timer=xp.zeros((), xp.int32), target_timer=xp.zeros((n_t,), xp.int32),
         obstacle_s=xp.zeros((n_k,), xp.float32), obstacle_dir=xp.ones((n_k,), xp.float32),
         obstacle_visible=xp.ones((n_k,), bool), prev_xy=xp.asarray(xy, xp.float32))
@@ -64,7 +67,7 @@ def world_step(xp, p: WorldParams, a: AgentState, xy, blink_uniform):
 
 
 def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState, pose,
-               ray_dist, ray_geom, touch, distance_noise, wander_noise, obstacle_mocap,
+               ray_dist, ray_geom, touch, distance_noise, wander_noise, switch_uniform, obstacle_mocap,
                scripted_turn=None):
     """Readings, control decision and labels of one step.
 
@@ -76,8 +79,8 @@ def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState
     """
     xy, heading = pose[:2], pose[2]
     r = readings.sense(xp, p, ray_dist, ray_geom, touch, distance_noise)
-    turn, wander, wall_memory = controller.steer(xp, p, c, r.distance, r.hit_class, a.wander,
-                                                 a.wall_memory, wander_noise)
+    explorer = controller.ExplorerState(*(getattr(a, f) for f in controller.ExplorerState._fields))
+    turn, explorer = controller.steer(xp, p, c, r.distance, r.hit_class, explorer, wander_noise, switch_uniform)
     if scripted_turn is not None:     # open loop: a given steering sequence replaces the controller
         turn = clip(xp, scripted_turn, -p.max_turn_deg, p.max_turn_deg)
     wheels = kinematics.wheel_speeds(xp, p, turn)
@@ -90,6 +93,5 @@ def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState
         obstacles=xp.concatenate([obstacle_mocap[:, :2], a.obstacle_visible[:, None]],
                                  axis=-1),
         targets=(a.target_timer == 0).astype(xp.uint8))
-    a = a._replace(wander=wander, wall_memory=wall_memory, event_id=event_id, event_timer=event_timer,
-                   prev_xy=xy)
+    a = a._replace(**explorer._asdict(), event_id=event_id, event_timer=event_timer, prev_xy=xy)
     return a, qvel, wheels, record

@@ -124,7 +124,7 @@ def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
             continue
         length = min(config.chunk_steps, config.steps - start)
         noise = block_noise(key, start // factor, length // factor, factor, n_k)
-        n_dist, n_wander, n_blink = (np.asarray(x, np.float64) for x in noise)
+        n_dist, n_wander, n_blink, n_switch = (np.asarray(x, np.float64) for x in noise)
         full = {k: np.zeros((length,) + shape, ARRAYS[k][0]) for k, shape in record_shapes.items()}
         for i in range(length):
             t = start + i
@@ -141,7 +141,7 @@ def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
             dist, geomid = rays.cast(data)
             touch = data.sensordata[ids.touch_adr]
             state, qvel, wheels, rec = A.agent_step(
-                np, p, c, state, pose, dist, geomid, touch, n_dist[i], n_wander[i],
+                np, p, c, state, pose, dist, geomid, touch, n_dist[i], n_wander[i], n_switch[i],
                 obstacle_mocap, None if steering is None else float(steering[t]))
             data.qvel[dof_adr] = qvel
             data.ctrl[ids.wheel_act] = wheels

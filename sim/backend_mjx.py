@@ -144,7 +144,7 @@ class MjxRollout:
     def _step(self, m, p, start, carry, inputs):
         mjx, ids = self.mjx, self.world.ids
         data, state = carry
-        n_dist, n_wander, n_blink, kidnap, scripted = inputs
+        n_dist, n_wander, n_blink, n_switch, kidnap, scripted = inputs
         healthy = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
                    & (jnp.max(jnp.abs(data.qvel)) < MAX_SPEED))
         data, state = jax.tree.map(lambda now, fresh: jnp.where(healthy, now, fresh), (data, state), start)
@@ -168,7 +168,7 @@ class MjxRollout:
         dist, geom = self.ray_pass(m, data, pnt, vec)
         touch = data.sensordata[ids.touch_adr]
         state, qvel, wheels, record = A.agent_step(jnp, p, self.config.controller, state, pose, dist,
-                                                   geom, touch, n_dist, n_wander, obstacle_mocap,
+                                                   geom, touch, n_dist, n_wander, n_switch, obstacle_mocap,
                                                    None if scripted is None else scripted)
         data = data.replace(qvel=put(data.qvel, ids.dof_adr, qvel), ctrl=put(data.ctrl, ids.wheel_act, wheels))
         data = mjx.step(m, data)
@@ -198,7 +198,8 @@ class MjxRollout:
                 b, (kidnap_b, steering_b) = xs
                 noise = block_noise(key, start // factor + b, 1, factor, self.n_obstacles)
                 carry_b, (records, resets) = jax.lax.scan(
-                    step, carry_b, (noise.distance, noise.wander, noise.blink, kidnap_b, steering_b))
+                    step, carry_b, (noise.distance, noise.wander, noise.blink, noise.switch, kidnap_b,
+                                    steering_b))
                 full = dict(zip(A.StepRecord._fields, records))
                 sample = resample_records(jnp, full, factor, len(spec.location_points), len(spec.events))
                 sample = jax.tree.map(lambda x: x[0], sample)

@@ -20,6 +20,7 @@ class StepNoise(NamedTuple):
     distance: jax.Array   # (T, 17) standard normal
     wander: jax.Array     # (T,) standard normal
     blink: jax.Array      # (T, K) uniform [0, 1)
+    switch: jax.Array     # (T,) uniform [0, 1): the explorer's random side switches
 
 
 def rollout_key(seed: int) -> jax.Array:
@@ -30,9 +31,10 @@ def rollout_key(seed: int) -> jax.Array:
 def block_noise(key, first_block, n_blocks: int, factor: int, n_obstacles: int) -> StepNoise:
     """Draws for blocks ``first_block .. first_block + n_blocks - 1`` (``factor`` steps each)."""
     def one(b):
-        k_dist, k_wander, k_blink = jax.random.split(jax.random.fold_in(key, b), 3)
+        k_dist, k_wander, k_blink, k_switch = jax.random.split(jax.random.fold_in(key, b), 4)
         return StepNoise(jax.random.normal(k_dist, (factor, N_RAYS), jnp.float32),
                          jax.random.normal(k_wander, (factor,), jnp.float32),
-                         jax.random.uniform(k_blink, (factor, n_obstacles), jnp.float32))
+                         jax.random.uniform(k_blink, (factor, n_obstacles), jnp.float32),
+                         jax.random.uniform(k_switch, (factor,), jnp.float32))
     draws = jax.vmap(one)(first_block + jnp.arange(n_blocks))
     return jax.tree.map(lambda x: x.reshape((n_blocks * factor,) + x.shape[2:]), draws)

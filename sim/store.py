@@ -3,6 +3,7 @@
 Layout of a store ``NAME.zarr``::
 
     zarr.json                 root group; attrs["rcnav"] = config, world, seed, backend, versions
+                              and, once finished, the exploration figures (sim.exploration)
     resampled/<array>         one sample per ``resample_factor`` control steps
     full/<array>              every control step (optional)
     rcnav_commit.json         commit marker: steps committed, complete flag (atomic rename)
@@ -305,7 +306,13 @@ class StoreWriter:
             raise StoreError(f"store {str(self.path)!r}: finished after {self.committed} of {self.steps} steps")
         try:
             root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
-            root.attrs["rcnav"] = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
+            meta = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
+            if all(("resampled", k) in self.arrays for k in ("location", "pose", "contact")):
+                from .exploration import exploration_figures
+                meta["exploration"] = exploration_figures(
+                    *(self.arrays["resampled", k][:] for k in ("location", "pose", "contact")),
+                    int(meta.get("n_locations", 0)))
+            root.attrs["rcnav"] = meta
             _write_json_atomic(self.path / MARKER, self._marker(True))
         except OSError as exc:
             raise _write_error(self.path, "its completion", exc, self.committed) from None

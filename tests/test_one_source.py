@@ -21,9 +21,9 @@ def test_agent_step_numpy_equals_jax(worlds, name):
     k = w.params.obstacle_p0.shape[0]
 
     @jax.jit
-    def jax_step(state, pose, dist, geom, touch, n_dist, n_wander, uniform):
+    def jax_step(state, pose, dist, geom, touch, n_dist, n_wander, n_switch, uniform):
         state, target_mocap, obstacle_mocap = A.world_step(jnp, jp, state, pose[:2], uniform)
-        return A.agent_step(jnp, jp, c, state, pose, dist, geom, touch, n_dist, n_wander, obstacle_mocap)
+        return A.agent_step(jnp, jp, c, state, pose, dist, geom, touch, n_dist, n_wander, n_switch, obstacle_mocap)
 
     state_np = A.initial_state(np, hp, np.array(w.spec.start_point))
     state_jx = A.initial_state(jnp, jp, jnp.array(w.spec.start_point))
@@ -33,12 +33,13 @@ def test_agent_step_numpy_equals_jax(worlds, name):
         dist = rng.uniform(0.1, 2.0, 17)
         geom = rng.integers(-1, w.model.ngeom, 17).astype(np.int32)
         touch = rng.uniform(0, 1, 17) * (rng.random(17) < 0.2)
-        n_dist, n_wander, uniform = rng.normal(size=17), rng.normal(), rng.random(k)
+        n_dist, n_wander, n_switch, uniform = rng.normal(size=17), rng.normal(), rng.random(), rng.random(k)
         s1, tm, om = A.world_step(np, hp, state_np, pose[:2], uniform)
-        s1, qv1, wh1, rec1 = A.agent_step(np, hp, c, s1, pose, dist, geom, touch, n_dist, n_wander, om)
+        s1, qv1, wh1, rec1 = A.agent_step(np, hp, c, s1, pose, dist, geom, touch, n_dist, n_wander, n_switch, om)
         s2, qv2, wh2, rec2 = jax_step(state_jx, *(jnp.asarray(v, jnp.float32 if np.asarray(v).dtype.kind == "f"
                                                                else None)
-                                                   for v in (pose, dist, geom, touch, n_dist, n_wander, uniform)))
+                                                   for v in (pose, dist, geom, touch, n_dist, n_wander, n_switch,
+                                                             uniform)))
         np.testing.assert_allclose(np.asarray(qv2), qv1, rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(np.asarray(wh2), wh1, rtol=1e-4, atol=1e-5)
         for a, b in zip(rec1, rec2):

@@ -62,13 +62,31 @@ def show():
     print("\n".join(expand(sym)))
 
 
+def passages(compact, i, j) -> int:
+    """Open sides of the room at compact cell (i, j)."""
+    return sum(compact[i + di][j + dj] == "." for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)))
+
+
 def disjoint_runs(compact, count):
-    """The ``count`` longest straight runs that share no room."""
+    """The ``count`` longest straight runs that share no room and end in no dead end (a room
+    with one passage: a patrol ending there would shut the robot in behind it): each run's
+    dead-end ends are cut off first, runs left with fewer than 2 rooms dropped."""
     def rooms(run):
         (i0, j0), (i1, j1) = run
         return {(i, j) for i in range(i0, i1 + 1, 2) for j in range(j0, j1 + 1, 2)}
+
+    def trimmed(run):
+        (i0, j0), (i1, j1) = run
+        di, dj = (i1 > i0) * 2, (j1 > j0) * 2
+        while (i0, j0) != (i1, j1) and passages(compact, i0, j0) < 2:
+            i0, j0 = i0 + di, j0 + dj
+        while (i0, j0) != (i1, j1) and passages(compact, i1, j1) < 2:
+            i1, j1 = i1 - di, j1 - dj
+        return (i0, j0), (i1, j1)
+
     chosen, used = [], set()
-    for run in sorted(straight_runs(compact, min_rooms=2), key=lambda r: -len(rooms(r))):
+    runs = [trimmed(r) for r in straight_runs(compact, min_rooms=2)]
+    for run in sorted((r for r in runs if len(rooms(r)) >= 2), key=lambda r: -len(rooms(r))):
         if not rooms(run) & used:
             chosen.append(run)
             used |= rooms(run)
@@ -81,13 +99,31 @@ def room_centre(i, j, n_rows, cell=0.2):
     return round((col + 0.5) * cell, 6), round((n_rows - row - 0.5) * cell, 6)
 
 
+CORRIDOR = 0.6            # m, maze64's corridors and rooms
+ROBOT_DIAMETER = 0.2      # m
+SAFE_DISTANCE = 0.12      # m, sim.controller.ControllerParams.safe_distance
+GAP = ROBOT_DIAMETER + 2 * SAFE_DISTANCE        # the free width beside a box: 0.44 m
+BOX_HALF = 0.07           # m: a 0.14 m box flush with one wall leaves 0.46 m >= GAP
+
+
 def obstacles_toml(compact, count=11, speed=0.04):
+    """Patrols along the straight runs of ``disjoint_runs``, each box flush with one side wall
+    of its corridor (alternately the one and the other, by the run's order), so the free width
+    beside it is CORRIDOR - 2 BOX_HALF >= GAP: the robot can always pass it."""
+    assert CORRIDOR - 2 * BOX_HALF >= GAP, (CORRIDOR, BOX_HALF, GAP)
     n_rows = len(expand(compact))
+    offset = CORRIDOR / 2 - BOX_HALF
     out = []
-    for a, b in disjoint_runs(compact, count):
+    for k, (a, b) in enumerate(disjoint_runs(compact, count)):
         p0, p1 = room_centre(*a, n_rows), room_centre(*b, n_rows)
+        sign = 1 if k % 2 == 0 else -1
+        if a[0] == b[0]:          # along a row (x): flush with the north or south wall
+            p0, p1 = (p0[0], p0[1] + sign * offset), (p1[0], p1[1] + sign * offset)
+        else:                     # along a column (y): flush with the east or west wall
+            p0, p1 = (p0[0] + sign * offset, p0[1]), (p1[0] + sign * offset, p1[1])
+        p0, p1 = tuple(round(v, 6) for v in p0), tuple(round(v, 6) for v in p1)
         out.append(f"[[obstacles]]\nkind = \"patrol\"\np0 = [{p0[0]}, {p0[1]}]\np1 = [{p1[0]}, {p1[1]}]\n"
-                   f"half_size = [0.1, 0.1]\nspeed = {speed}\nclearance = 0.15\n")
+                   f"half_size = [{BOX_HALF}, {BOX_HALF}]\nspeed = {speed}\nclearance = 0.15\n")
     return "\n".join(out)
 
 
@@ -131,9 +167,11 @@ def write_all(folder="mjcf/worlds"):
             "walls 0.2 m thick, 6.6 m square.", maze),
         "maze64_moving": world_toml(
             "maze64_moving", "Experiment 5 (Fig. 4, third environment)",
-            "maze64 plus 11 slow obstacles (0.2 m boxes, 0.04 m/s) patrolling straight corridors\n"
-            "that share no room; each turns back rather than move towards the robot when the robot\n"
-            "is within its clearance, so it never pushes the robot.", maze,
+            "maze64 plus 11 slow obstacles (0.14 m boxes, 0.04 m/s) patrolling straight corridors\n"
+            "that share no room and end in no dead end, each box flush with one side wall so that\n"
+            "0.46 m stay free beside it (the robot's diameter and twice its safe distance: 0.44 m);\n"
+            "each turns back rather than move towards the robot when the robot is within its\n"
+            "clearance (and waits if it cannot), so it never pushes the robot.", maze,
             obstacles_toml(compact)),
         "symmetric29": world_toml(
             "symmetric29", "Experiment 4 (Fig. 4, second environment)",
