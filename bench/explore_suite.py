@@ -73,15 +73,18 @@ def main() -> None:
         for seed in seeds:
             f = by_name[name, seed]
             n = f["n_locations"]
-            if kinds.get(name) == "shipped":
+            if n == 0:                       # the corridors: no location points, loitering only
+                ok = True
+            elif kinds.get(name) == "shipped":
                 ok = min(f["visited_per_third"]) == n
             else:
                 ok = f["visited"] >= 0.95 * n
             ok = ok and f["loitering"] <= 0.01
             if not ok:
                 missed.append(f"{name} s{seed}")
-            lines.append(f"| {name} | {kinds.get(name, 'suite')} | {seed} | {steps:,} | {n} | {f['visited']} | "
-                         f"{'/'.join(map(str, f['visited_per_third']))} | {100 * f['loitering']:.1f} % | "
+            visits = (f"{n} | {f['visited']} | {'/'.join(map(str, f['visited_per_third']))}" if n else "- | - | -")
+            lines.append(f"| {name} | {kinds.get(name, 'suite')} | {seed} | {steps:,} | {visits} | "
+                         f"{100 * f['loitering']:.1f} % | "
                          f"{100 * f['touches']:.1f} % | {f['effective_locations']:.1f} | {'yes' if ok else '**no**'} |")
     lines += ["", f"targets met on {len(jobs) - len(missed)} of {len(jobs)} rollouts"
               + (f"; not met: {', '.join(missed)}" if missed else "")]
