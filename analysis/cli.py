@@ -397,15 +397,17 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _one_line_warnings() -> None:
-    """rcnav's own warnings (an underdetermined readout) as one line ``rcnav: warning: ...``."""
+    """rcnav's own warnings (an underdetermined readout, a changed world file) as one line
+    ``rcnav: warning: ...``."""
     import warnings
 
     from reservoir.readout import UnderdeterminedWarning
+    from sim.dataset import WorldChangedWarning
 
     default = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, UnderdeterminedWarning):
+        if issubclass(category, (UnderdeterminedWarning, WorldChangedWarning)):
             print(f"rcnav: warning: {message}", file=file or sys.stderr)
         else:
             default(message, category, filename, lineno, file, line)

@@ -58,9 +58,8 @@ class Replay:
         import mujoco
 
         from mjcf import constants as C
-        from mjcf import load_world
         from sim.backend_c import RayCaster
-        from sim.dataset import open_dataset
+        from sim.dataset import open_dataset, store_world
         from sim.world import make_world
 
         self.config = config.validate()
@@ -72,10 +71,11 @@ class Replay:
         self.factor = int(data.attrs.get("resample_factor", 1))
         self.full = full is not None
         self.data = data
-        world_name = data.attrs.get("config", {}).get("world")
-        if not world_name:
-            raise RenderError(f"store {str(store)!r}: its attrs name no world")
-        self.world = make_world(load_world(world_name))
+        try:
+            spec = store_world(data)             # the store's own copy of its world
+        except KeyError as exc:
+            raise RenderError(str(exc).strip("'\"")) from None
+        self.world = make_world(spec)
         self.spec = self.world.spec
         self.model = self.world.model
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, config.width)

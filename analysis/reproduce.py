@@ -187,8 +187,7 @@ def underdetermined_warnings(into: list):
 
 def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajectories: int, arch,
                     key: int = 0) -> ExperimentResult:
-    from mjcf import load_world
-    from sim.dataset import open_dataset
+    from sim.dataset import open_dataset, store_world
 
     from .event_metrics import mean_event_figures
 
@@ -221,9 +220,10 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
                               f"input scaling {row['input_scaling']:g}"):
                     choices[label] = choices.get(label, 0) + 1
         predicted, outputs = result.predictions["predicted"], result.predictions["outputs"]
-        pose = np.asarray(open_dataset(store)["pose"])
+        stored = open_dataset(store)
+        pose = np.asarray(stored["pose"])
         if not reject:
-            points = np.asarray(load_world(e.world).location_points, np.float64)
+            points = np.asarray(store_world(stored).location_points, np.float64)
             known = classes >= 0
             d = np.linalg.norm(points[predicted[:, known]] - pose[None, known, :2], axis=-1)
             dist.append(float(d.mean()))

@@ -328,6 +328,21 @@ def _check_geometry(spec: WorldSpec) -> None:
             raise _err(world, "robot.radius", r, f"the robot at its start ({x:.2f}, {y:.2f}) touches a wall")
 
 
+def spec_from_dict(d: dict) -> WorldSpec:
+    """The inverse of ``dataclasses.asdict`` (after a JSON round trip, as stores keep it)."""
+    pair = lambda v: tuple(float(x) for x in v)   # noqa: E731
+    return WorldSpec(
+        name=d["name"], description=d.get("description", ""), cell_size=float(d["cell_size"]),
+        layout=tuple(d["layout"]), robot=RobotSpec(**d["robot"]), sensors=SensorSpec(**d["sensors"]),
+        timestep=float(d["timestep"]), wall_height=float(d["wall_height"]),
+        events=tuple(EventLine(**{**e, "p0": pair(e["p0"]), "p1": pair(e["p1"]),
+                                  "direction": pair(e["direction"])}) for e in d.get("events", ())),
+        targets=TargetSpec(**d["targets"]),
+        obstacles=tuple(ObstacleSpec(**{**o, "p0": pair(o["p0"]), "p1": pair(o["p1"]),
+                                        "half_size": pair(o["half_size"])}) for o in d.get("obstacles", ())),
+        paper=d.get("paper", ""))
+
+
 def load_world_file(path: str | Path) -> WorldSpec:
     """Reads and validates a world TOML file."""
     path = Path(path)

@@ -95,3 +95,40 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
         arrays = {"inputs": reservoir_inputs(np, arrays["distance"], arrays["colour"], arrays["steering"]),
                   **arrays}
     return Dataset(path, group, attrs, arrays, bool(marker.get("complete")))
+
+
+class WorldChangedWarning(UserWarning):
+    """A store's world file (or shipped world) differs from the copy the store was written with."""
+
+
+def store_world(data: Dataset):
+    """The world a store was written with, rebuilt from its own attrs (``mjcf.WorldSpec``).
+
+    When the world its config names (a shipped name or a file path) still loads but differs,
+    a :class:`WorldChangedWarning` names the store, the world and the first differing field;
+    the store's own copy is returned either way, so that a moved or edited world file never
+    draws or labels the wrong world.
+    """
+    import dataclasses
+    import json
+    import warnings
+
+    from mjcf import load_world
+    from mjcf.spec import SpecError, spec_from_dict
+
+    saved = data.attrs.get("world")
+    if not isinstance(saved, dict):
+        raise KeyError(f"store {str(data.path)!r}: its attrs hold no world (an imported store?)")
+    spec = spec_from_dict(saved)
+    named = data.attrs.get("config", {}).get("world")
+    if named:
+        try:
+            now = json.loads(json.dumps(dataclasses.asdict(load_world(named))))
+        except (SpecError, OSError):
+            now = None              # moved or broken: the store's copy is what there is
+        if now is not None and now != saved:
+            field = next(k for k in saved if now.get(k) != saved.get(k))
+            warnings.warn(f"store {str(data.path)!r}: world {named!r} has changed since the store was written "
+                          f"(field {field!r} differs); using the store's own copy", WorldChangedWarning,
+                          stacklevel=2)
+    return spec
