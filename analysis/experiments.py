@@ -69,6 +69,6 @@ class Scale:
 
 
 PAPER_SCALE = Scale()
-# a fifth of the data: 240-720 samples, so 100 neurons keep the fits overdetermined as 400 do at
-# the paper's scale
+# a tenth of the paper's control steps (120-360 samples), 5 reservoirs of 50 neurons (so that the
+# fits stay overdetermined: 80-300 training samples for 51 weights)
 QUICK_SCALE = Scale(steps_factor=0.1, seeds=5, neurons=50, kidnap=KidnapTest(trajectories=1, steps=20_000))

@@ -127,7 +127,7 @@ class StoreWriter:
     Args:
       path: the store folder.
       steps: total control steps; chunk_steps: steps per chunk; factor: resampling factor.
-      shapes: trailing shape of each array (``ARRAYS`` keys but ``inputs``), e.g. ``{"ray": 17}``.
+      dims: the size of each named trailing dimension of ``ARRAYS`` (e.g. ``{"ray": 17}``).
       attrs: JSON-able metadata stored under ``attrs["rcnav"]``.
       full_rate: also write the ``full/`` group.
       overwrite: replace an existing store (otherwise refuse).
