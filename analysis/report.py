@@ -16,11 +16,13 @@ DEVIATIONS = [
     "control period 0.02 s, sensor range 1.5 m and noise (sigma 0.02 on normalised distances) are our "
     "choices: the paper does not give them.",
     "Controller: a reactive wall follower, not the paper's learned controller (sec. 3): it follows one "
-    "side's wall and switches side when a leaky integral of its own steering shows it circling a wall "
-    "island (-300 degrees, time constant 2,000 steps) and at random (once per 20,000 steps on average, "
-    "drawing a lane of 0 to 0.2 m extra wall distance), so it tours mazes with loops and open rooms too "
-    "(bench/explore_suite.py). Until issue 17 it followed the right wall only, which circles the first "
-    "island it meets in a maze with loops.",
+    "side's wall. In worlds whose walls form islands (loops; none of the paper's five) it also switches "
+    "side when a leaky integral of its own steering shows it circling an island (-300 degrees, time "
+    "constant 2,000 steps) and at random (once per 20,000 steps on average, drawing a lane of 0 to 0.2 m "
+    "extra wall distance), so it tours mazes with loops and open rooms too (bench/explore_suite.py). In "
+    "the loop-free worlds one side's tour visits every room, and random switches cost localisation: "
+    "with them on in every world, exp. 3 read 30.9 % and exp. 4 31.5 % (trajectory 0, "
+    "bench/results/reproduce-paper-1traj-cpu2-random-switches.md).",
     "exp. 5 world (`maze64_moving`), revised in issue 17 by geometric rules before any reservoir was "
     "trained on it: 11 patrols at 0.04 m/s as before, now 0.14 m boxes (were 0.2 m) flush with one side "
     "wall, so 0.46 m stay free beside each (the robot's diameter plus twice its 0.12 m safe distance is "

@@ -127,6 +127,18 @@ class WorldSpec:
             return self.location_points[self.robot.start_location]
         return self.cell_centre(*self.cells(START)[0])
 
+    @property
+    def wall_islands(self) -> int:
+        """Wall components that do not touch the border wall (8-connected cells): a world with
+        islands has loops, which one side's wall tour does not cover."""
+        import numpy as np
+        from scipy.ndimage import label
+
+        walls = np.array([[c == WALL for c in row] for row in self.layout])
+        labels, n = label(walls, structure=np.ones((3, 3), int))
+        border = set(np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))) - {0}
+        return int(n - len(border))
+
     def is_wall(self, x: float, y: float) -> bool:
         rows, cols = self.shape
         c, r = math.floor(x / self.cell_size), rows - 1 - math.floor(y / self.cell_size)

@@ -10,7 +10,9 @@ Constant forward speed; each step the heading changes by an adjustment in
   +-90 and +-67.5 degree rays of that side parallel and at ``follow_distance`` from the
   rim, turning round wall ends. In a maze without loops one side tours every room; it is
   the explorer's systematic part. Obstacles are avoided, never followed.
-- side switches, which make it cover worlds with loops and open rooms: (a) a follower
+- side switches, only in worlds whose walls form islands (``WorldParams.side_switching``,
+  from the layout; a loop-free world is toured completely by one side's wall), which make
+  it cover worlds with loops and open rooms: (a) a follower
   that circles a wall component (an island) turns by -360 degrees per lap on its followed
   side; a leaky integral of its own steering (``turned``, time constant
   ``circling_steps``) below ``-circling_deg`` switches the side, so it leaves the island
@@ -23,7 +25,8 @@ Constant forward speed; each step the heading changes by an adjustment in
 - wander: an Ornstein-Uhlenbeck process driven by explicit noise, so that the robot
   does not settle into one exact cycle.
 
-It reads only its own sensors and steering (never the pose or the map).
+It reads only its own sensors and steering, never the pose or the map (of its world it is told
+one fact, fixed before the run: whether the walls form islands).
 """
 
 from __future__ import annotations
@@ -129,13 +132,15 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     turn = clip(xp, turn, -p.max_turn_deg, p.max_turn_deg)
     # Side switches: circling an island on the followed side, or at random.
     turned = (1.0 - 1.0 / c.circling_steps) * s.turned + turn
-    circling = s.side * turned < -c.circling_deg
-    chance = 1.0 / c.switch_steps if c.switch_steps > 0 else 0.0
+    # (both only where the walls form islands: in a tree maze a run of right turns -- round a
+    # wall end, then into two side passages -- reads as circling, and one side tours it all)
+    circling = (s.side * turned < -c.circling_deg) & (p.side_switching > 0)
+    chance = p.side_switching / c.switch_steps if c.switch_steps > 0 else 0.0 * p.side_switching
     drawn = switch_uniform < chance
     switch = circling | drawn
     side = xp.where(switch, -s.side, s.side).astype(xp.float32)
     # a random switch also draws the lane (the triggering draw rescaled: uniform on [0, 1))
-    lane = xp.where(drawn, c.lane_max * switch_uniform / max(chance, 1e-30), s.lane).astype(xp.float32)
+    lane = xp.where(drawn, c.lane_max * switch_uniform / xp.maximum(chance, 1e-30), s.lane).astype(xp.float32)
     state = ExplorerState(wander=wander, wall_memory=xp.where(switch, 0, wall_memory).astype(xp.int32),
                           side=side, turned=xp.where(switch, 0.0, turned).astype(xp.float32), lane=lane)
     return turn, state

@@ -46,6 +46,7 @@ class WorldParams(NamedTuple):
     obstacle_step: np.ndarray   # (K,) patrol advance per step, as a fraction of the segment
     obstacle_toggle: np.ndarray  # (K,) blink probability of a toggle per step
     obstacle_clearance: np.ndarray  # (K,)
+    side_switching: np.ndarray  # () 1 where the walls form islands (loops): random side switches on
 
 
 def host_params(p: WorldParams) -> WorldParams:
@@ -99,4 +100,5 @@ def world_params(spec: WorldSpec, ids: ModelIds, resample_factor: int) -> WorldP
         obstacle_toggle=np.array([1.0 / o.mean_interval_steps if o.kind == "blink" else 0.0
                                   for o in obs], f),
         obstacle_clearance=np.array([o.clearance for o in obs], f),
+        side_switching=f(spec.wall_islands > 0),
     )
