@@ -80,3 +80,14 @@ def test_explorer_covers_worlds_with_loops(name, compact, steps):
     assert figures["loitering"] <= 0.01, figures
     assert figures["touches"] < 0.02, figures
     assert (arrays["location"] >= 0).all()          # never off the tagged floor
+
+
+def test_wall_islands_tell_loops_apart():
+    from mjcf import load_world
+    from mjcf.mazes import maze_spec, perfect_maze
+
+    for name in ("corridor", "corridor_blink", "maze64", "maze64_moving", "symmetric29"):
+        assert load_world(name).wall_islands == 0, name            # the paper's worlds: no loops
+    assert maze_spec("tree", perfect_maze(4, 4, 0)).wall_islands == 0
+    assert maze_spec("ring", HAND_MAZES["ring"]).wall_islands == 1
+    assert maze_spec("pillars", HAND_MAZES["pillars"]).wall_islands == 8
