@@ -32,6 +32,10 @@ def test_generate_writes_a_store(tmp_path, capsys):
     assert len(ds) == 5
     with pytest.raises(Exception):
         open_dataset(out, "full")
+    figures = ds.attrs["exploration"]                 # written with the store
+    assert figures["n_locations"] == 0 and figures["visited_per_third"] == [0, 0, 0]
+    assert main(["explore", str(out)]) == 0
+    assert "0 of 0 locations visited" in capsys.readouterr().out
 
 
 BAD_WORLD = 'name = "b"\ncell_size = 0.2\nlayout = """\n####\n#S.#\n#.##\n"""\n'
