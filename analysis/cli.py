@@ -251,7 +251,8 @@ def cmd_explore(args) -> int:
                 raise UserError(f"store {store!r}: has no {missing[0]!r} array, so its exploration "
                                 "cannot be measured")
             figures = exploration_figures(*(data[k] for k in ("location", "pose", "contact")),
-                                          int(data.attrs.get("n_locations", 0)))
+                                          int(data.attrs.get("n_locations", 0)),
+                                          factor=int(data.attrs.get("resample_factor", 100)))
         print(f"{store}: {format_figures(figures)}")
     return 0
 

@@ -167,7 +167,8 @@ def exploration_of(store: Path) -> dict:
     data = open_dataset(store)
     if "exploration" in data.attrs:
         return data.attrs["exploration"]
-    return exploration_figures(data["location"], data["pose"], data["contact"], int(data.attrs["n_locations"]))
+    return exploration_figures(data["location"], data["pose"], data["contact"], int(data.attrs["n_locations"]),
+                               factor=int(data.attrs["resample_factor"]))
 
 
 @contextlib.contextmanager

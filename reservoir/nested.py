@@ -1,4 +1,5 @@
-"""Nested cross-validation of the readout, beside the paper's exact one, on one harvest.
+"""Nested cross-validation of the readout, beside the paper's exact one, on one harvest per
+reservoir and reservoir-hyperparameter candidate.
 
 The paper's readout (eqs. 2-4): least squares on fisher-relabelled targets, no
 regularisation, and for events "no event when every output is negative". That rule is
@@ -279,7 +280,8 @@ def _program(mesh, layout: Layout, task: Task, readout: Readout, vectorize: bool
 def _expand(grid: Hyperparameters, readout: Readout) -> tuple[Hyperparameters, list, list, list]:
     """The harvested points: per grid point its reservoir candidates, then (when they do not
     hold it) the point itself for the paper's readout. Returns (points, rows of each grid
-    point's candidates' indices, index of each grid point's own values)."""
+    point's candidates' indices, index of each grid point's own values, each grid point's
+    candidates)."""
     fields = Hyperparameters._fields
     values = [np.asarray(v, np.float32) for v in grid]
     points, rows, own, candidates = [], [], [], []

@@ -67,6 +67,10 @@ class RolloutConfig:
         for name, value in self.controller._asdict().items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
                 raise bad(f"controller.{name}", value, "must be a number >= 0")
+        if self.controller.circling_steps < 1:
+            raise bad("controller.circling_steps", self.controller.circling_steps, "must be >= 1 (steps)")
+        if 0 < self.controller.switch_steps < 1:
+            raise bad("controller.switch_steps", self.controller.switch_steps, "must be 0 (off) or >= 1 (steps)")
         return self
 
     def to_dict(self) -> dict:

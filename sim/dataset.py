@@ -127,7 +127,7 @@ def store_world(data: Dataset):
         except (SpecError, OSError):
             now = None              # moved or broken: the store's copy is what there is
         if now is not None and now != saved:
-            field = next(k for k in saved if now.get(k) != saved.get(k))
+            field = sorted(k for k in set(saved) | set(now) if now.get(k) != saved.get(k))[0]
             warnings.warn(f"store {str(data.path)!r}: world {named!r} has changed since the store was written "
                           f"(field {field!r} differs); using the store's own copy", WorldChangedWarning,
                           stacklevel=2)

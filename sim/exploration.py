@@ -2,9 +2,9 @@
 
 - ``visited_per_third``: distinct location points labelled in each third of the samples
   (``location`` >= 0), and ``visited`` over the whole run, of ``n_locations``;
-- ``loitering``: the share of samples that lie in a window of ``LOITER_WINDOW`` consecutive
-  samples whose positions all stay within ``LOITER_RADIUS`` of the window's mean position
-  (20 samples are 2,000 control steps, 8 m of travel at 0.2 m/s);
+- ``loitering``: the share of samples that lie in a window of ``LOITER_STEPS`` control steps
+  (20 samples at the paper's resampling by 100; 8 m of travel at 0.2 m/s) whose positions all
+  stay within ``LOITER_RADIUS`` of the window's mean position;
 - ``touches``: the share of samples in whose block any touch sensor fired;
 - ``effective_locations``: exp of the entropy of the location occupancy (the number of
   equally visited locations with the same entropy; ``n_locations`` at uniform occupancy).
@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-LOITER_WINDOW = 20        # resampled samples
+LOITER_STEPS = 2000       # control steps: 20 samples at the paper's resampling factor of 100
+LOITER_WINDOW = 20        # resampled samples at factor 100
 LOITER_RADIUS = 1.0       # m
 _WINDOWS_AT_ONCE = 65_536
 
@@ -46,8 +47,8 @@ def loitering(xy: np.ndarray, window: int = LOITER_WINDOW, radius: float = LOITE
 
 
 def exploration_figures(location: np.ndarray, pose: np.ndarray, contact: np.ndarray,
-                        n_locations: int) -> dict:
-    """The figures of the module docstring for one trajectory (resampled arrays)."""
+                        n_locations: int, factor: int = 100) -> dict:
+    """The figures of the module docstring for one trajectory (arrays resampled by ``factor``)."""
     location = np.asarray(location, np.int64)
     n = len(location)
     thirds = [location[i * n // 3:(i + 1) * n // 3] for i in range(3)]
@@ -59,7 +60,8 @@ def exploration_figures(location: np.ndarray, pose: np.ndarray, contact: np.ndar
         "n_locations": int(n_locations),
         "visited": int(len(np.unique(known))),
         "visited_per_third": [int(len(np.unique(t[t >= 0]))) for t in thirds],
-        "loitering": float(loitering(np.asarray(pose)[:, :2]).mean()) if n else 0.0,
+        "loitering": float(loitering(np.asarray(pose)[:, :2], max(2, round(LOITER_STEPS / factor))).mean())
+        if n else 0.0,
         "touches": float(touched.mean()) if n else 0.0,
         "effective_locations": float(np.exp(-(p * np.log(p)).sum())) if len(p) else 0.0,
     }

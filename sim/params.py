@@ -46,7 +46,8 @@ class WorldParams(NamedTuple):
     obstacle_step: np.ndarray   # (K,) patrol advance per step, as a fraction of the segment
     obstacle_toggle: np.ndarray  # (K,) blink probability of a toggle per step
     obstacle_clearance: np.ndarray  # (K,)
-    side_switching: np.ndarray  # () 1 where the walls form islands (loops): random side switches on
+    side_switching: np.ndarray  # () 1 where the walls form islands (loops): the explorer's side
+                                # switches (circling and random) on
 
 
 def host_params(p: WorldParams) -> WorldParams:

@@ -200,6 +200,7 @@ class StoreWriter:
             root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
             stored = json.loads(json.dumps(dict(root.attrs).get("rcnav", {})))
             stored.pop("physics_resets", None)
+            stored.pop("exploration", None)          # written at finish, before the final marker
             wanted = json.loads(json.dumps(meta))
             if stored != wanted:
                 diff = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
@@ -311,7 +312,7 @@ class StoreWriter:
                 from .exploration import exploration_figures
                 meta["exploration"] = exploration_figures(
                     *(self.arrays["resampled", k][:] for k in ("location", "pose", "contact")),
-                    int(meta.get("n_locations", 0)))
+                    int(meta.get("n_locations", 0)), factor=self.factor)
             root.attrs["rcnav"] = meta
             _write_json_atomic(self.path / MARKER, self._marker(True))
         except OSError as exc:

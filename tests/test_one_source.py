@@ -12,11 +12,17 @@ from sim.params import host_params
 from sim.resample import resample_records
 
 
-@pytest.mark.parametrize("name", ["corridor_blink", "maze64_moving"])
+@pytest.mark.parametrize("name", ["corridor_blink", "maze64_moving", "ring"])
 def test_agent_step_numpy_equals_jax(worlds, name):
-    w = worlds(name)
+    if name == "ring":        # walls with an island: the explorer's side switches are on
+        from mjcf.mazes import HAND_MAZES, maze_spec
+        from sim.world import make_world
+        w = make_world(maze_spec("ring", HAND_MAZES["ring"]))
+        c = ControllerParams(switch_steps=2.0, circling_steps=5.0, circling_deg=10.0)   # switches often
+    else:
+        w = worlds(name)
+        c = ControllerParams()
     hp, jp = host_params(w.params), jax.tree.map(jnp.asarray, w.params)
-    c = ControllerParams()
     rng = np.random.default_rng(0)
     k = w.params.obstacle_p0.shape[0]
 
@@ -27,6 +33,7 @@ def test_agent_step_numpy_equals_jax(worlds, name):
 
     state_np = A.initial_state(np, hp, np.array(w.spec.start_point))
     state_jx = A.initial_state(jnp, jp, jnp.array(w.spec.start_point))
+    sides = set()
     for _ in range(20):
         x, y = w.spec.start_point
         pose = np.array([x + rng.normal(0, 0.05), y + rng.normal(0, 0.05), rng.uniform(-3, 3)])
@@ -44,7 +51,12 @@ def test_agent_step_numpy_equals_jax(worlds, name):
         np.testing.assert_allclose(np.asarray(wh2), wh1, rtol=1e-4, atol=1e-5)
         for a, b in zip(rec1, rec2):
             np.testing.assert_allclose(np.asarray(b, np.float64), np.asarray(a, np.float64), rtol=1e-4, atol=1e-5)
+        for f in ("wander", "wall_memory", "side", "turned", "lane"):
+            np.testing.assert_allclose(np.asarray(getattr(s2, f), np.float64), np.asarray(getattr(s1, f), np.float64),
+                                       rtol=1e-4, atol=1e-4, err_msg=f)
+        sides.add(float(s1.side))
         state_np, state_jx = s1, s2
+    assert name != "ring" or sides == {1.0, -1.0}      # both followers were exercised
 
 
 def test_resampling_numpy_equals_jax():
