@@ -49,7 +49,8 @@ def test_table_numbers_are_the_trainings(run):
     """Table 1's errors, read back, equal a separate cross-validation of the same stores."""
     import reservoir as R
     from reservoir.metrics import rates
-    from reservoir.nested import nested_cross_validate
+    from analysis.reproduce import SELECTED_INPUT_SCALINGS
+    from reservoir.nested import Readout, nested_cross_validate
     from sim.dataset import open_dataset
 
     out, tables = run
@@ -69,7 +70,8 @@ def test_table_numbers_are_the_trainings(run):
             conf, _ = R.cross_validate(res, hyper, data["inputs"], np.asarray(classes, np.int64), task, e.folds)
             expected = rates(conf.sum(axis=2), task.reject)["error"][0, :, 1].mean()
             assert float(rows[e.id][f"paper_{split}_error_mean"]) == pytest.approx(expected, abs=1e-12), (e.id, split)
-            nested = nested_cross_validate(res, hyper, data["inputs"], np.asarray(classes, np.int64), task, e.folds)
+            nested = nested_cross_validate(res, hyper, data["inputs"], np.asarray(classes, np.int64), task, e.folds,
+                                           Readout(input_scalings=SELECTED_INPUT_SCALINGS))
             expected = rates(nested.confusion.sum(axis=2), task.reject)["error"][0, :, 1].mean()
             assert float(rows[e.id][f"selected_{split}_error_mean"]) == pytest.approx(expected, abs=1e-12)
         assert float(rows[e.id]["paper_figure_test_error"]) == e.paper_test
