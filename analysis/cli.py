@@ -240,19 +240,13 @@ def cmd_check(args) -> int:
 
 def cmd_explore(args) -> int:
     from sim.dataset import open_dataset
-    from sim.exploration import exploration_figures, format_figures
+    from sim.exploration import format_figures, store_figures
 
     for store in args.stores:
-        data = open_dataset(store)
-        figures = data.attrs.get("exploration")
-        if figures is None:          # a store finished before the figures were written with it
-            missing = [k for k in ("location", "pose", "contact") if k not in data.arrays]
-            if missing:
-                raise UserError(f"store {store!r}: has no {missing[0]!r} array, so its exploration "
-                                "cannot be measured")
-            figures = exploration_figures(*(data[k] for k in ("location", "pose", "contact")),
-                                          int(data.attrs.get("n_locations", 0)),
-                                          factor=int(data.attrs.get("resample_factor", 100)))
+        try:
+            figures = store_figures(open_dataset(store))
+        except KeyError as exc:
+            raise UserError(str(exc).strip("'\"")) from None
         print(f"{store}: {format_figures(figures)}")
     return 0
 

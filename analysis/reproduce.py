@@ -159,16 +159,11 @@ def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajector
 
 
 def exploration_of(store: Path) -> dict:
-    """The exploration figures written with a store (measured now for a store finished before
-    they were written)."""
+    """The exploration figures of a store (``sim.exploration.store_figures``)."""
     from sim.dataset import open_dataset
-    from sim.exploration import exploration_figures
+    from sim.exploration import store_figures
 
-    data = open_dataset(store)
-    if "exploration" in data.attrs:
-        return data.attrs["exploration"]
-    return exploration_figures(data["location"], data["pose"], data["contact"], int(data.attrs["n_locations"]),
-                               factor=int(data.attrs["resample_factor"]))
+    return store_figures(open_dataset(store))
 
 
 @contextlib.contextmanager

@@ -73,3 +73,15 @@ def format_figures(f: dict) -> str:
     return (f"{f['visited']} of {f['n_locations']} locations visited ({thirds} per third), "
             f"loitering {100 * f['loitering']:.1f} %, touches {100 * f['touches']:.1f} %, "
             f"effective locations {f['effective_locations']:.1f}")
+
+
+def store_figures(data) -> dict:
+    """The figures written with a store (``sim.dataset.Dataset``), measured now for a store
+    finished before they were written."""
+    if "exploration" in data.attrs:
+        return data.attrs["exploration"]
+    missing = [k for k in ("location", "pose", "contact") if k not in data.arrays]
+    if missing:
+        raise KeyError(f"store {str(data.path)!r}: has no {missing[0]!r} array, so its exploration cannot be measured")
+    return exploration_figures(data["location"], data["pose"], data["contact"], int(data.attrs.get("n_locations", 0)),
+                               factor=int(data.attrs.get("resample_factor", 100)))
