@@ -13,9 +13,10 @@ import os
 import sys
 import tomllib
 from pathlib import Path
+from rcnav.errors import RcnavError
 
 
-class UserError(Exception):
+class UserError(RcnavError):
     """An error in what the user asked for, reported as one line."""
 
 
@@ -63,8 +64,8 @@ def _kidnap(text: str) -> tuple[int, int]:
 
 
 def cmd_generate(args) -> int:
-    from sim.config import RolloutConfig
-    from sim.generate import generate
+    from rcnav.sim.config import RolloutConfig
+    from rcnav.sim.generate import generate
 
     data = _load_config_file(args.config)
     for key in ("world", "steps", "seed", "chunk_steps"):
@@ -85,10 +86,10 @@ def cmd_generate(args) -> int:
         path = generate(config, out, overwrite=args.overwrite, progress=not args.quiet)
         print(f"wrote {path}")
         return 0
-    from sim.determinism import deterministic_gpu
+    from rcnav.sim.determinism import deterministic_gpu
 
     deterministic_gpu()
-    from sim.generate import generate_batch
+    from rcnav.sim.generate import generate_batch
 
     paths = generate_batch(config, out, args.batch, backend=args.backend, overwrite=args.overwrite,
                            progress=not args.quiet)
@@ -97,8 +98,7 @@ def cmd_generate(args) -> int:
 
 
 def cmd_worlds(args) -> int:
-    import mjcf
-
+    from rcnav import mjcf
     for name in mjcf.world_names():
         spec = mjcf.load_world(name)
         w, h = spec.size
@@ -108,8 +108,8 @@ def cmd_worlds(args) -> int:
 
 
 def cmd_show_world(args) -> int:
-    import mjcf
-    from analysis.world_plot import save_world_png
+    from rcnav import mjcf
+    from rcnav.analysis.world_plot import save_world_png
 
     spec = mjcf.load_world(args.world)
     _check_new(args.out, args.overwrite)
@@ -120,8 +120,7 @@ def cmd_show_world(args) -> int:
 
 
 def cmd_export_world(args) -> int:
-    import mjcf
-
+    from rcnav import mjcf
     spec = mjcf.load_world(args.world)
     _check_new(args.out, args.overwrite)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
@@ -146,7 +145,7 @@ def _host_devices() -> None:
 
 def cmd_train(args) -> int:
     _host_devices()
-    from analysis.train import TrainConfig, load_task_data, train, write_results
+    from rcnav.analysis.train import TrainConfig, load_task_data, train, write_results
 
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.overwrite:
@@ -186,8 +185,8 @@ def cmd_train(args) -> int:
 
 def cmd_reproduce(args) -> int:
     _host_devices()
-    from analysis.experiments import PAPER_SCALE, QUICK_SCALE
-    from analysis.reproduce import reproduce
+    from rcnav.analysis.experiments import PAPER_SCALE, QUICK_SCALE
+    from rcnav.analysis.reproduce import reproduce
 
     if args.trajectories < 1:
         raise UserError(f"--trajectories {args.trajectories}: must be >= 1")
@@ -203,7 +202,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from analysis.render import RenderConfig, render, render_many
+    from rcnav.analysis.render import RenderConfig, render, render_many
 
     config = RenderConfig(width=args.width, height=args.height, view=args.view, fps=args.fps,
                           stride=args.stride, start=args.start, stop=args.stop).validate()
@@ -223,7 +222,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from sim.check import check_store
+    from rcnav.sim.check import check_store
 
     bad = 0
     for store in args.stores:
@@ -239,8 +238,8 @@ def cmd_check(args) -> int:
 
 
 def cmd_explore(args) -> int:
-    from sim.dataset import open_dataset
-    from sim.exploration import format_figures, store_figures
+    from rcnav.sim.dataset import open_dataset
+    from rcnav.sim.exploration import format_figures, store_figures
 
     for store in args.stores:
         try:
@@ -252,7 +251,7 @@ def cmd_explore(args) -> int:
 
 
 def cmd_import(args) -> int:
-    from analysis.import_data import import_arrays
+    from rcnav.analysis.import_data import import_arrays
 
     path = import_arrays(args.source, args.out, inputs_key=args.inputs_key, event_key=args.event_key,
                          location_key=args.location_key, label_base=args.label_base,
@@ -396,8 +395,8 @@ def _one_line_warnings() -> None:
     ``rcnav: warning: ...``."""
     import warnings
 
-    from reservoir.readout import UnderdeterminedWarning
-    from sim.dataset import WorldChangedWarning
+    from rcnav.reservoir.readout import UnderdeterminedWarning
+    from rcnav.sim.dataset import WorldChangedWarning
 
     default = warnings.showwarning
 
@@ -412,7 +411,7 @@ def _one_line_warnings() -> None:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     _one_line_warnings()
-    from analysis.render import RenderError, select_gl
+    from rcnav.analysis.render import RenderError, select_gl
 
     if args.command == "render" or getattr(args, "videos", False):   # a clear error before any work
         try:
@@ -420,13 +419,13 @@ def main(argv: list[str] | None = None) -> int:
         except RenderError as exc:
             print(f"rcnav: error: {exc}", file=sys.stderr)
             return 2
-    from mjcf.spec import SpecError
-    from sim.backend_c import PhysicsError
-    from sim.config import ConfigError
-    from sim.mjx_import import MjxVersionError
-    from sim.store import StoreError
-    from analysis.import_data import ImportError_
-    from analysis.train import TrainError
+    from rcnav.mjcf.spec import SpecError
+    from rcnav.sim.backend_c import PhysicsError
+    from rcnav.sim.config import ConfigError
+    from rcnav.sim.mjx_import import MjxVersionError
+    from rcnav.sim.store import StoreError
+    from rcnav.analysis.import_data import ImportError_
+    from rcnav.analysis.train import TrainError
 
     try:
         return args.run(args)

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjcf import load_world  # noqa: E402
+from rcnav.mjcf import load_world  # noqa: E402
 
 from .world_plot import draw_world  # noqa: E402
 

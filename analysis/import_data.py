@@ -11,9 +11,10 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+from rcnav.errors import RcnavError
 
 
-class ImportError_(ValueError):
+class ImportError_(RcnavError, ValueError):
     """Bad source data; the message names the file, the key and the value."""
 
 
@@ -53,7 +54,7 @@ def _vector(source, key: str, data: np.ndarray, n: int) -> np.ndarray:
 def import_arrays(source: str | Path, out: str | Path, *, inputs_key: str = "inputs",
                   event_key: str | None = "event", location_key: str | None = "location",
                   label_base: int = 0, overwrite: bool = False) -> Path:
-    from sim.store import write_label_store
+    from rcnav.sim.store import write_label_store
 
     arrays = read_arrays(source)
     if inputs_key not in arrays:

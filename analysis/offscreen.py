@@ -17,9 +17,10 @@ import importlib
 import os
 
 import numpy as np
+from rcnav.errors import RcnavError
 
 
-class RenderError(RuntimeError):
+class RenderError(RcnavError, RuntimeError):
     """A video that cannot be made; the message names the store, option or library."""
 
 

@@ -57,10 +57,10 @@ class Replay:
         select_gl()
         import mujoco
 
-        from mjcf import constants as C
-        from sim.backend_c import RayCaster
-        from sim.dataset import open_dataset, store_world
-        from sim.world import make_world
+        from rcnav.mjcf import constants as C
+        from rcnav.sim.backend_c import RayCaster
+        from rcnav.sim.dataset import open_dataset, store_world
+        from rcnav.sim.world import make_world
 
         self.config = config.validate()
         self.store = Path(store)
@@ -346,7 +346,7 @@ def render_jobs(jobs: list[tuple], progress: bool = True) -> list:
     (one per core); returns their (path, frames, codec)."""
     from tqdm import tqdm
 
-    from sim.processes import cpu_process_pool
+    from rcnav.sim.processes import cpu_process_pool
 
     with cpu_process_pool(min(len(jobs), os.cpu_count() or 1)) as pool, \
             tqdm(total=len(jobs), unit="video", disable=not progress) as bar:

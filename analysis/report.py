@@ -225,7 +225,7 @@ def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
 
 def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures,
               videos: dict | None = None, ablation_warnings: list[str] = ()) -> dict:
-    from sim.generate import versions
+    from rcnav.sim.generate import versions
 
     rows = table1_rows(results)
     (out / "table1.md").write_text(table1_markdown(rows, trajectories, seeds))

@@ -61,7 +61,7 @@ class ExperimentResult:
 
 def dataset_path(out: Path, world: str, steps: int, seed: int) -> Path:
     """Where a dataset lives: by length, so that runs of other scales never mix."""
-    from sim.generate import store_name
+    from rcnav.sim.generate import store_name
     return out / "data" / f"steps{steps}" / store_name(world, seed)
 
 
@@ -71,7 +71,7 @@ def kidnap_path(out: Path, scale: Scale, seed: int) -> Path:
 
 
 def generation_jobs(out: Path, scale: Scale, trajectories: int):
-    from sim.config import RolloutConfig
+    from rcnav.sim.config import RolloutConfig
 
     jobs = []
     for e in EXPERIMENTS:
@@ -88,21 +88,21 @@ def generation_jobs(out: Path, scale: Scale, trajectories: int):
 
 
 def is_done(path: Path) -> bool:
-    from sim.store import is_complete
+    from rcnav.sim.store import is_complete
     return is_complete(path)
 
 
 def _generate(job) -> str:
-    from sim.generate import generate
+    from rcnav.sim.generate import generate
 
     config, path = job      # an incomplete store of an earlier run of this command is resumed
     return str(generate(config, path, progress=False))
 
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> None:
-    from sim.config import RolloutConfig
-    from sim.generate import default_backend, generate_batch
-    from sim.processes import cpu_process_pool
+    from rcnav.sim.config import RolloutConfig
+    from rcnav.sim.generate import default_backend, generate_batch
+    from rcnav.sim.processes import cpu_process_pool
 
     jobs = generation_jobs(out, scale, trajectories)
     if default_backend(trajectories) == "mjx":   # many trajectories on a GPU: one MJX batch per world
@@ -142,7 +142,7 @@ def _train(store: Path, e: Experiment, seeds: int, arch, key: int, columns=None,
 
 
 def _pooled(confusion: np.ndarray, reject: bool) -> dict:
-    from reservoir.metrics import rates
+    from rcnav.reservoir.metrics import rates
     return rates(confusion.sum(axis=2), reject)          # each (H, S, 2)
 
 
@@ -160,8 +160,8 @@ def run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajector
 
 def exploration_of(store: Path) -> dict:
     """The exploration figures of a store (``sim.exploration.store_figures``)."""
-    from sim.dataset import open_dataset
-    from sim.exploration import store_figures
+    from rcnav.sim.dataset import open_dataset
+    from rcnav.sim.exploration import store_figures
 
     return store_figures(open_dataset(store))
 
@@ -170,7 +170,7 @@ def exploration_of(store: Path) -> dict:
 def underdetermined_warnings(into: list):
     """Collects the distinct underdetermined-fit warnings raised inside into ``into``; other
     warnings pass through."""
-    from reservoir.readout import UnderdeterminedWarning
+    from rcnav.reservoir.readout import UnderdeterminedWarning
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", UnderdeterminedWarning)
@@ -183,7 +183,7 @@ def underdetermined_warnings(into: list):
 
 def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajectories: int, arch,
                     key: int = 0) -> ExperimentResult:
-    from sim.dataset import open_dataset, store_world
+    from rcnav.sim.dataset import open_dataset, store_world
 
     from .event_metrics import mean_event_figures
 
@@ -224,7 +224,7 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
             d = np.linalg.norm(points[predicted[:, known]] - pose[None, known, :2], axis=-1)
             dist.append(float(d.mean()))
         if t == 0:
-            import reservoir as R
+            from rcnav import reservoir as R
             task = R.Task(data.n_classes, reject)
             figure = {"classes": classes, "predicted": predicted[0], "outputs": outputs[0], "pose": pose,
                       "folds": e.folds, "task": task}
@@ -265,8 +265,8 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
     prediction after each kidnapping on the fresh trajectories."""
     import jax
 
-    import reservoir as R
-    from sim.dataset import open_dataset
+    from rcnav import reservoir as R
+    from rcnav.sim.dataset import open_dataset
 
     from .train import load_task_data
 
@@ -308,7 +308,7 @@ def write_videos(out: Path, scale: Scale, results: list[ExperimentResult], kidna
                  progress: bool = True) -> dict[str, Path]:
     """A short top-view video per experiment and one around the first kidnapping, with the
     predictions of reservoir seed 0 (``videos/<name>_predictions.npz`` beside each video)."""
-    from sim.dataset import open_dataset
+    from rcnav.sim.dataset import open_dataset
 
     from .render import RenderConfig, render_jobs
 
@@ -338,12 +338,30 @@ def write_videos(out: Path, scale: Scale, results: list[ExperimentResult], kidna
     return {name: path for name, (path, _, _) in zip(jobs, done)}
 
 
-def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1, seeds: int | None = None,
-              progress: bool = True, key: int = 0, videos: bool = False) -> dict:
-    """Runs everything and writes tables, figures and the report into ``out``."""
-    import reservoir as R
+@dataclasses.dataclass
+class Reproduction:
+    """The reproduction as a value: every experiment's results, the ablation and the kidnapping
+    test (``table1()`` gives Table 1's rows); ``write_reproduction`` turns it into files."""
+    results: list[ExperimentResult]
+    ablation: list[dict]
+    ablation_warnings: list[str]
+    kidnap: dict
+    scale: Scale
+    trajectories: int
+    seeds: int
 
-    from . import figures, report
+    def table1(self) -> list[dict]:
+        """One row per experiment: both readouts' errors beside the paper's figures."""
+        from .report import table1_rows
+
+        return table1_rows(self.results)
+
+
+def run_reproduction(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1,
+                     seeds: int | None = None, progress: bool = True, key: int = 0) -> Reproduction:
+    """Generates the datasets into ``out/data`` (complete ones are kept), trains and tests every
+    experiment, the ablation and the kidnapping; writes nothing else."""
+    from rcnav import reservoir as R
 
     arch = R.Architecture(n_neurons=scale.neurons)
     out = Path(out)
@@ -356,11 +374,26 @@ def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1
     ablation_warnings: list[str] = []
     with underdetermined_warnings(ablation_warnings):
         ablation = run_ablation(out, scale, seeds, arch, {r.experiment.id: r.test[0] for r in results}, key)
-
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
-    paths = figures.write_all(out, results, kidnap)
-    clips = write_videos(out, scale, results, kidnap, progress) if videos else {}
-    tables = report.write_all(out, results, ablation, kidnap, scale, trajectories, seeds, paths, clips,
-                              ablation_warnings)
+    return Reproduction(results, ablation, ablation_warnings, kidnap, scale, trajectories, seeds)
+
+
+def write_reproduction(out: str | Path, run: Reproduction, videos: bool = False, progress: bool = True) -> dict:
+    """Tables, figures, ``report.md`` and ``results.json`` (and with ``videos`` the videos) of
+    ``run`` into ``out``; returns what ``results.json`` holds."""
+    from . import figures, report
+
+    out = Path(out)
+    paths = figures.write_all(out, run.results, run.kidnap)
+    clips = write_videos(out, run.scale, run.results, run.kidnap, progress) if videos else {}
+    tables = report.write_all(out, run.results, run.ablation, run.kidnap, run.scale, run.trajectories, run.seeds,
+                              paths, clips, run.ablation_warnings)
     (out / "results.json").write_text(json.dumps(tables, indent=1))
     return tables
+
+
+def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1, seeds: int | None = None,
+              progress: bool = True, key: int = 0, videos: bool = False) -> dict:
+    """Runs everything and writes tables, figures and the report into ``out``."""
+    run = run_reproduction(out, scale, trajectories, seeds, progress, key)
+    return write_reproduction(out, run, videos, progress)

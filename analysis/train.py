@@ -36,13 +36,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from reservoir.config import Architecture, Hyperparameters
+from rcnav.reservoir.config import Architecture, Hyperparameters
+from rcnav.errors import RcnavError
 
 TASKS = {"events": "event", "location": "location"}
 READOUTS = ("nested", "paper")
 
 
-class TrainError(ValueError):
+class TrainError(RcnavError, ValueError):
     """Bad input to training; the message names the option or store and the value."""
 
 
@@ -88,8 +89,8 @@ class TrainConfig:
 
     def nested_readout(self):
         """The candidates of the nested selection (its ridge grid from ``ridge`` if given)."""
-        from reservoir.nested import RIDGES, Readout
-        import reservoir as R
+        from rcnav.reservoir.nested import RIDGES, Readout
+        from rcnav import reservoir as R
         scalings = None if self.select_input_scaling is None else tuple(self.select_input_scaling)
         readout = Readout(ridges=tuple(self.ridge) if self.ridge is not None else RIDGES,
                           inner_folds=self.inner_folds, washout=self.washout, input_scalings=scalings)
@@ -99,7 +100,7 @@ class TrainConfig:
             raise TrainError(str(exc)) from None
 
     def architecture(self):
-        import reservoir as R
+        from rcnav import reservoir as R
         try:
             return R.validate_architecture(R.Architecture(n_neurons=self.neurons))
         except R.ReservoirConfigError as exc:
@@ -108,7 +109,7 @@ class TrainConfig:
     def grid(self):
         """The hyperparameter grid (outer product of the value lists); with the nested readout
         the ridge is not a grid axis (the paper's readout beside it keeps ridge 0)."""
-        import reservoir as R
+        from rcnav import reservoir as R
         ridge = (0.0,) if self.readout == "nested" or self.ridge is None else self.ridge
         try:
             return R.hyperparameter_grid(spectral_radius=self.spectral_radius, input_scaling=self.input_scaling,
@@ -126,7 +127,7 @@ class TaskData(NamedTuple):
 
 def load_task_data(store: str | Path, task: str) -> TaskData:
     """The inputs and the labels of ``task`` in a store, checked."""
-    from sim.dataset import open_dataset
+    from rcnav.sim.dataset import open_dataset
 
     data = open_dataset(store)
     label = TASKS[task]
@@ -162,6 +163,24 @@ class TrainResult(NamedTuple):
     predictions: dict             # cross-validated outputs and classes at grid point 0
     paper_predicted: np.ndarray | None = None   # nested: the paper readout's classes, (P, T)
 
+    def error(self, split: str = "test", readout: str = "reported") -> np.ndarray:
+        """(grid points, seeds) error pooled over the folds; ``readout="paper"``: the paper's
+        readout trained beside the nested one (None with ``readout="paper"`` training)."""
+        from rcnav.reservoir.metrics import error_rate
+
+        confusion = self.confusion if readout == "reported" else self.paper_confusion
+        if confusion is None:
+            return None
+        return error_rate(confusion.sum(axis=2)[:, :, ("train", "test").index(split)])
+
+    @property
+    def test_error(self) -> np.ndarray:
+        return self.error("test")
+
+    @property
+    def train_error(self) -> np.ndarray:
+        return self.error("train")
+
 
 def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: int = 1) -> TrainResult:
     """Cross-validates ``config.seeds`` reservoirs with the configured readout.
@@ -172,8 +191,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
     """
     import jax
 
-    import reservoir as R
-    from reservoir.nested import nested_cross_validate, paper_predictions, selected_predictions
+    from rcnav import reservoir as R
+    from rcnav.reservoir.nested import nested_cross_validate, paper_predictions, selected_predictions
 
     config.validate()
     inputs, classes, n_classes, reject = data
@@ -238,7 +257,7 @@ def _grid_rows(grid) -> list[dict]:
 
 def summarise(grid, confusion: np.ndarray, reject: bool) -> tuple[list[dict], list[dict]]:
     """(per-fold rows, per-grid-point summary rows)."""
-    from reservoir.metrics import rates
+    from rcnav.reservoir.metrics import rates
 
     points = _grid_rows(grid)
     per_fold = rates(confusion, reject)                        # (H, S, k, 2)

@@ -8,8 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from mjcf.spec import WorldSpec  # noqa: E402
-from mjcf.world import wall_boxes  # noqa: E402
+from rcnav.mjcf.spec import WorldSpec  # noqa: E402
+from rcnav.mjcf.world import wall_boxes  # noqa: E402
 
 WALL_COLOUR = "#3259d9"
 TARGET_COLOUR = "#f2d91a"

@@ -13,10 +13,10 @@ import argparse
 
 import numpy as np
 
-from sim.backend_c import rollout_c
-from sim.backend_mjx import rollout_mjx
-from sim.config import RolloutConfig
-from sim.world import make_world
+from rcnav.sim.backend_c import rollout_c
+from rcnav.sim.backend_mjx import rollout_mjx
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.world import make_world
 
 
 def main() -> None:

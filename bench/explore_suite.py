@@ -16,18 +16,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
 
 def _run(job):
     import numpy as np
 
-    from sim.backend_c import rollout_c
-    from sim.config import RolloutConfig
-    from sim.exploration import exploration_figures
-    from sim.world import make_world
+    from rcnav.sim.backend_c import rollout_c
+    from rcnav.sim.config import RolloutConfig
+    from rcnav.sim.exploration import exploration_figures
+    from rcnav.sim.world import make_world
 
     name, spec, steps, seed = job
     world = make_world(spec)
@@ -44,13 +42,12 @@ def main() -> None:
     parser.add_argument("--seeds", default="0", help="trajectory seeds, comma-separated")
     parser.add_argument("--out")
     args = parser.parse_args()
-    from results_table import emit    # bench/ is first on sys.path when run as a script ...
-    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+    from results_table import emit    # bench/ is first on sys.path when run as a script
 
-    from analysis.experiments import EXPERIMENTS
-    from mjcf import load_world
-    from mjcf.mazes import suite
-    from sim.processes import cpu_process_pool
+    from rcnav.analysis.experiments import EXPERIMENTS
+    from rcnav.mjcf import load_world
+    from rcnav.mjcf.mazes import suite
+    from rcnav.sim.processes import cpu_process_pool
 
     seeds = [int(s) for s in args.seeds.split(",")]
     shipped = [(e.world, load_world(e.world), e.steps) for e in EXPERIMENTS]

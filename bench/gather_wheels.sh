@@ -1,11 +1,17 @@
 #!/usr/bin/env bash
 # Gathers the CPython 3.12 wheels that a GPU machine without a package index needs to run
 # rcnav's MJX backend and benchmarks (it has numpy, scipy and jax with CUDA already).
-# Usage (from the repository root): bench/gather_wheels.sh [DIR=.whl]; then on the machine:
-#   python3 -m pip install -q --no-index --no-deps --target /tmp/site DIR/*.whl && export PYTHONPATH=/tmp/site:$PWD
+# Usage (from the repository root): bench/gather_wheels.sh [DIR=.whl] [--rcnav]; then on the machine:
+#   python3 -m pip install -q --no-index --no-deps --target /tmp/site DIR/*.whl && export PYTHONPATH=/tmp/site
+# rcnav itself goes as a wheel of the working tree (its import name maps the repository's
+# folders, so the tree alone is not importable): --rcnav rebuilds only that wheel, after a change.
 set -euo pipefail
 dir=${1:-.whl}
 mkdir -p "$dir"
+rm -f "$dir"/rcnav-*.whl
+python3 -m pip wheel -q --no-deps -w "$dir" .          # setuptools from the index, as pyproject asks
+rm -rf build rcnav.egg-info/SOURCES.txt.bak
+[ "${2:-}" = "--rcnav" ] && { ls "$dir"/rcnav-*.whl; exit 0; }
 # the versions are requirements/lock-py312.txt's: the lock of the same pyproject ranges as CI's
 # (lock-py311.txt) resolved for CPython 3.12, so the GPU machine runs the tested mujoco pair
 lock=requirements/lock-py312.txt

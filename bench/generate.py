@@ -15,8 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim.config import RolloutConfig
-from sim.generate import generate
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.generate import generate
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 EXPERIMENTS = {   # paper Table 1: world, time steps before resampling

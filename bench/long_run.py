@@ -91,7 +91,7 @@ def main() -> None:
     args = parser.parse_args()
     out_dir = Path(args.out_dir)
     shutil.rmtree(out_dir, ignore_errors=True)
-    command = [sys.executable, "-m", "analysis.cli", "generate", "--backend", "mjx", "--world", args.world,
+    command = [sys.executable, "-m", "rcnav.analysis.cli", "generate", "--backend", "mjx", "--world", args.world,
                "--batch", str(args.batch), "--steps", str(args.steps), "--chunk-steps", str(args.chunk_steps),
                "--out", str(out_dir), "--quiet"]
     env = dict(os.environ, XLA_PYTHON_CLIENT_PREALLOCATE="false")

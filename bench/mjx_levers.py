@@ -21,9 +21,9 @@ import argparse
 import jax
 import mujoco
 
-import mjcf
-from sim.params import world_params
-from sim.world import SimWorld, make_world
+from rcnav import mjcf
+from rcnav.sim.params import world_params
+from rcnav.sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 from rollout import mjx_rate  # noqa: E402  (the same measurement as bench/rollout.py)
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,8 +27,7 @@ NOISES = (0.0, 0.02, 0.05)         # sigma on normalised distances (the shipped 
 
 
 def variant_file(folder: Path, duration: int, noise: float) -> Path:
-    import mjcf
-
+    from rcnav import mjcf
     text = (Path(mjcf.__file__).parent / "worlds" / "corridor.toml").read_text()
     text = re.sub(r"(?m)^duration = \d+", f"duration = {duration}", text)
     text = re.sub(r"(?m)^noise_sigma = [0-9.]+", f"noise_sigma = {noise}", text)
@@ -41,8 +39,8 @@ def variant_file(folder: Path, duration: int, noise: float) -> Path:
 
 
 def _generate(job) -> str:
-    from sim.config import RolloutConfig
-    from sim.generate import generate
+    from rcnav.sim.config import RolloutConfig
+    from rcnav.sim.generate import generate
 
     world, out = job
     return str(generate(RolloutConfig(world=str(world), steps=STEPS, seed=0, full_rate=False), out, progress=False))
@@ -53,13 +51,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=30)
     parser.add_argument("--out")
     args = parser.parse_args()
-    from results_table import emit    # bench/ is first on sys.path when run as a script ...
-    # ... and bench/reservoir.py would shadow the reservoir package: bench/ leaves the path
-    sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+    from results_table import emit    # bench/ is first on sys.path when run as a script
     os.environ.setdefault("XLA_FLAGS", f"--xla_force_host_platform_device_count={os.cpu_count() or 1}")
-    from analysis.train import TrainConfig, load_task_data, train
-    from reservoir.metrics import rates
-    from sim.processes import cpu_process_pool
+    from rcnav.analysis.train import TrainConfig, load_task_data, train
+    from rcnav.reservoir.metrics import rates
+    from rcnav.sim.processes import cpu_process_pool
 
     variants = sorted({(d, 0.02) for d in DURATIONS} | {(3, n) for n in NOISES})
     rows = []

@@ -16,13 +16,13 @@ import tempfile
 import time
 from pathlib import Path
 
-from analysis.offscreen import select_gl
+from rcnav.analysis.offscreen import select_gl
 
 select_gl()     # before MuJoCo is imported
 
-from analysis.render import RenderConfig, render, render_many  # noqa: E402
-from sim.config import RolloutConfig  # noqa: E402
-from sim.generate import generate  # noqa: E402
+from rcnav.analysis.render import RenderConfig, render, render_many  # noqa: E402
+from rcnav.sim.config import RolloutConfig  # noqa: E402
+from rcnav.sim.generate import generate  # noqa: E402
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 

@@ -22,8 +22,6 @@ import sys
 import time
 from pathlib import Path
 
-# this script's folder comes first on sys.path, and its name would shadow the package
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 # one XLA CPU device per core, as `rcnav train` sets up (reservoirs are split over devices)
 if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
@@ -32,9 +30,9 @@ if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", "")
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-import reservoir as R  # noqa: E402
-from sim.config import RolloutConfig  # noqa: E402
-from sim.dataset import open_dataset  # noqa: E402
+from rcnav import reservoir as R  # noqa: E402
+from rcnav.sim.config import RolloutConfig  # noqa: E402
+from rcnav.sim.dataset import open_dataset  # noqa: E402
 
 CACHE = Path(os.environ.get("RCNAV_BENCH_CACHE", Path.home() / ".cache" / "rcnav-bench"))
 
@@ -42,7 +40,7 @@ CACHE = Path(os.environ.get("RCNAV_BENCH_CACHE", Path.home() / ".cache" / "rcnav
 def paper_scale_store() -> Path:
     path = CACHE / "maze64_seed0_360k.zarr"
     if not (path / "rcnav_commit.json").exists() or not open_dataset(path, allow_partial=True).complete:
-        from sim.generate import generate
+        from rcnav.sim.generate import generate
         CACHE.mkdir(parents=True, exist_ok=True)
         generate(RolloutConfig(world="maze64", steps=360_000, full_rate=False), path, overwrite=True)
     return path

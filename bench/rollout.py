@@ -26,13 +26,13 @@ import time
 
 import jax
 
-from sim.backend_c import rollout_c
-from sim.backend_mjx import MjxRollout
-from sim.config import RolloutConfig
-from sim.determinism import deterministic_gpu
-from sim.generate import generate_batch
-from sim.processes import cpu_process_pool
-from sim.world import make_world
+from rcnav.sim.backend_c import rollout_c
+from rcnav.sim.backend_mjx import MjxRollout
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.determinism import deterministic_gpu
+from rcnav.sim.generate import generate_batch
+from rcnav.sim.processes import cpu_process_pool
+from rcnav.sim.world import make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 

@@ -45,7 +45,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=2)
     parser.add_argument("--out")
     args = parser.parse_args()
-    command = [sys.executable, "-m", "analysis.cli", "generate", "--world", args.world,
+    command = [sys.executable, "-m", "rcnav.analysis.cli", "generate", "--world", args.world,
                "--batch", str(args.batch), "--steps", str(args.steps), "--chunk-steps",
                str(args.chunk_steps), "--backend", args.backend, "--quiet"]
     lines = [f"Same command, same bytes: {args.world}, batch {args.batch}, {args.steps} steps in chunks of "

@@ -27,8 +27,8 @@ import json, sys
 sys.path.insert(0, sys.argv[4])          # bench/: the same measurement as bench/rollout.py
 import jax
 from rollout import mjx_rate
-from sim.backend_mjx import batch_sharding
-from sim.world import make_world
+from rcnav.sim.backend_mjx import batch_sharding
+from rcnav.sim.world import make_world
 world, batch, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 rate, _ = mjx_rate(make_world(world), steps, batch)
 print(json.dumps({"devices": len(jax.devices()), "kind": jax.devices()[0].device_kind,

@@ -36,12 +36,12 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjcf import constants as C
-from sim import agent as A
-from sim.backend_mjx import MjxRollout
-from sim.config import RolloutConfig
-from sim.mjx_import import load_mjx
-from sim.world import SimWorld, make_world
+from rcnav.mjcf import constants as C
+from rcnav.sim import agent as A
+from rcnav.sim.backend_mjx import MjxRollout
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.mjx_import import load_mjx
+from rcnav.sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 from rollout import parse_with_kernels, time_chunks  # noqa: E402  (the same measurement as bench/rollout.py)
 

@@ -12,7 +12,7 @@ PAPER_WORLDS = ("corridor", "corridor_blink", "maze64", "symmetric29", "maze64_m
 
 def world_names() -> list[str]:
     """Names of the shipped worlds, the paper's five first."""
-    found = sorted(p.name[:-5] for p in resources.files("mjcf.worlds").iterdir() if p.name.endswith(".toml"))
+    found = sorted(p.name[:-5] for p in resources.files("rcnav.mjcf.worlds").iterdir() if p.name.endswith(".toml"))
     return [n for n in PAPER_WORLDS if n in found] + [n for n in found if n not in PAPER_WORLDS]
 
 
@@ -21,7 +21,7 @@ def load_world(name_or_path: str) -> WorldSpec:
     if not isinstance(name_or_path, str) or not name_or_path:
         raise SpecError(f"world = {name_or_path!r}: give a world name or a .toml path")
     if name_or_path in world_names():
-        with resources.as_file(resources.files("mjcf.worlds") / f"{name_or_path}.toml") as path:
+        with resources.as_file(resources.files("rcnav.mjcf.worlds") / f"{name_or_path}.toml") as path:
             return load_world_file(path)
     if name_or_path.endswith(".toml") or "/" in name_or_path or Path(name_or_path).exists():
         return load_world_file(name_or_path)

@@ -20,13 +20,14 @@ import math
 import tomllib
 from pathlib import Path
 from typing import Any
+from rcnav.errors import RcnavError
 
 WALL, FLOOR, LOCATION, START, TARGET = "#", ".", "L", "S", "T"
 LAYOUT_CHARS = frozenset({WALL, FLOOR, LOCATION, START, TARGET})
 MAX_CELLS = 512 * 512
 
 
-class SpecError(ValueError):
+class SpecError(RcnavError, ValueError):
     """A world spec that cannot be used; the message names the field and the value."""
 
 

@@ -12,9 +12,10 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
+from rcnav.errors import RcnavError
 
 
-class ReservoirConfigError(ValueError):
+class ReservoirConfigError(RcnavError, ValueError):
     """A hyperparameter out of range; the message names the field and the value."""
 
 

@@ -14,7 +14,7 @@ from typing import Iterator, NamedTuple
 import mujoco
 import numpy as np
 
-from mjcf import constants as C
+from rcnav.mjcf import constants as C
 
 from . import agent as A
 from .config import RolloutConfig
@@ -23,6 +23,7 @@ from .resample import resample_records
 from .store import ARRAYS
 from .params import host_params
 from .world import SimWorld
+from rcnav.errors import RcnavError
 
 
 class Chunk(NamedTuple):
@@ -53,7 +54,7 @@ def restore_carry(model: mujoco.MjModel, data: mujoco.MjData, carry: dict) -> A.
     return A.AgentState(**{k: (v if v.ndim else v[()]) for k, v in fields.items()})
 
 
-class PhysicsError(RuntimeError):
+class PhysicsError(RcnavError, RuntimeError):
     """The physics state became non-finite or left the world."""
 
 

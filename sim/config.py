@@ -6,9 +6,10 @@ import dataclasses
 from typing import Any
 
 from .controller import ControllerParams
+from rcnav.errors import RcnavError
 
 
-class ConfigError(ValueError):
+class ConfigError(RcnavError, ValueError):
     """A configuration value out of range; the message names the field and the value."""
 
 

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from mjcf.constants import CLASS_OBSTACLE, CLASS_TARGET, CLASS_WALL
+from rcnav.mjcf.constants import CLASS_OBSTACLE, CLASS_TARGET, CLASS_WALL
 
 from .params import WorldParams
 from .xputil import clip

@@ -113,8 +113,8 @@ def store_world(data: Dataset):
     import json
     import warnings
 
-    from mjcf import load_world
-    from mjcf.spec import SpecError, spec_from_dict
+    from rcnav.mjcf import load_world
+    from rcnav.mjcf.spec import SpecError, spec_from_dict
 
     saved = data.attrs.get("world")
     if not isinstance(saved, dict):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mjcf.constants import HIDDEN_Z, OBSTACLE_HALF_HEIGHT
+from rcnav.mjcf.constants import HIDDEN_Z, OBSTACLE_HALF_HEIGHT
 
 from .params import WorldParams
 from .xputil import clip

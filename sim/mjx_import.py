@@ -15,9 +15,10 @@ import importlib.metadata
 import io
 import os
 import sys
+from rcnav.errors import RcnavError
 
 
-class MjxVersionError(RuntimeError):
+class MjxVersionError(RcnavError, RuntimeError):
     """The installed mujoco and mujoco-mjx are not of one release."""
 
 

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from mjcf.constants import N_RAYS
+from rcnav.mjcf.constants import N_RAYS
 
 
 class StepNoise(NamedTuple):

@@ -10,10 +10,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mjcf import constants as C
-from mjcf.labels import label_grid
-from mjcf.spec import WorldSpec
-from mjcf.world import ModelIds
+from rcnav.mjcf import constants as C
+from rcnav.mjcf.labels import label_grid
+from rcnav.mjcf.spec import WorldSpec
+from rcnav.mjcf.world import ModelIds
 
 
 class WorldParams(NamedTuple):

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjcf import constants as C
+from rcnav.mjcf import constants as C
 
 from .mjx_import import load_mjx
 

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
+from rcnav.errors import RcnavError
 
 MARKER = "rcnav_commit.json"
 CARRY = "rcnav_carry_{:06d}.npz"
@@ -68,7 +69,7 @@ ARRAYS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 FILL = {"location": -1}
 
 
-class StoreError(RuntimeError):
+class StoreError(RcnavError, RuntimeError):
     """A dataset store that cannot be written or read; the message names the path."""
 
 

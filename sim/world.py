@@ -6,8 +6,8 @@ import dataclasses
 
 import mujoco
 
-import mjcf
-from mjcf.spec import WorldSpec
+from rcnav import mjcf
+from rcnav.mjcf.spec import WorldSpec
 
 from .params import WorldParams, world_params
 

@@ -13,7 +13,7 @@ import pytest  # noqa: E402
 
 @pytest.fixture(scope="session")
 def worlds():
-    from sim.world import make_world
+    from rcnav.sim.world import make_world
     cache = {}
 
     def get(name):

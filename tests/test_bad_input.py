@@ -14,7 +14,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from analysis.cli import main
+from rcnav.analysis.cli import main
 
 GOOD_LAYOUT = "#####\\n#S.L#\\n#...#\\n#####"
 
@@ -159,8 +159,8 @@ CELLS = st.sampled_from("#.SLT x\t")
        cell=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.text(max_size=3)))
 def test_any_layout_loads_or_names_its_field(rows, cell):
     """A layout file either gives a world that compiles or a SpecError naming a field."""
-    from mjcf.spec import SpecError, parse_world
-    from mjcf.world import compile_model
+    from rcnav.mjcf.spec import SpecError, parse_world
+    from rcnav.mjcf.world import compile_model
 
     table = {"name": "h", "cell_size": cell, "layout": "\n".join(rows)}
     try:
@@ -182,7 +182,7 @@ def test_any_layout_loads_or_names_its_field(rows, cell):
               st.dictionaries(st.text(max_size=6), st.floats(allow_nan=True), max_size=2)),
     max_size=6))
 def test_any_rollout_config_validates_or_names_its_field(data):
-    from sim.config import ConfigError, RolloutConfig
+    from rcnav.sim.config import ConfigError, RolloutConfig
 
     try:
         config = RolloutConfig.from_dict(data).validate(n_locations=4)
@@ -197,7 +197,7 @@ def test_any_rollout_config_validates_or_names_its_field(data):
 
 def test_property_strategies_are_not_vacuous():
     """The layout strategy above reaches worlds that load (not only refusals)."""
-    from mjcf.spec import parse_world
+    from rcnav.mjcf.spec import parse_world
 
     spec = parse_world({"name": "h", "cell_size": 0.4, "layout": "#####\n#S.L#\n#####"}, "h")
     assert np.asarray(spec.location_points).size > 0
@@ -205,7 +205,7 @@ def test_property_strategies_are_not_vacuous():
 
 def test_an_mjcf_that_does_not_compile_is_one_line(tmp_path, monkeypatch, capsys):
     """A world whose MJCF MuJoCo's compiler rejects (here a box given a negative size)."""
-    import mjcf.world as W
+    import rcnav.mjcf.world as W
 
     real = W.build_mjcf
 

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from analysis.cli import main
+from rcnav.analysis.cli import main
 
 
 def test_worlds_lists_the_five(capsys):
@@ -27,7 +27,7 @@ def test_generate_writes_a_store(tmp_path, capsys):
     out = tmp_path / "s.zarr"
     assert main(["generate", "--world", "corridor", "--steps", "500", "--chunk-steps", "200",
                  "--out", str(out), "--quiet", "--no-full-rate"]) == 0
-    from sim.dataset import open_dataset
+    from rcnav.sim.dataset import open_dataset
     ds = open_dataset(out)
     assert len(ds) == 5
     with pytest.raises(Exception):
@@ -75,6 +75,6 @@ def test_existing_output_is_kept(tmp_path, capsys):
 
 
 def test_no_traceback_from_the_console_script(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "analysis.cli", "generate", "--world", "maze64",
+    run = subprocess.run([sys.executable, "-m", "rcnav.analysis.cli", "generate", "--world", "maze64",
                           "--steps", "-5", "--out", str(tmp_path / "x")], capture_output=True, text=True)
     assert run.returncode == 2 and "Traceback" not in run.stderr and "--steps" in run.stderr

@@ -4,8 +4,8 @@ floor, meets the corridor's four events, and kidnapping moves it where asked."""
 import numpy as np
 import pytest
 
-from sim.backend_c import rollout_c
-from sim.config import RolloutConfig
+from rcnav.sim.backend_c import rollout_c
+from rcnav.sim.config import RolloutConfig
 
 
 def run(world, **kw):

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from sim.backend_c import rollout_c
-from sim.config import RolloutConfig
-from sim.dataset import open_dataset
-from sim.generate import generate
-from sim.store import MARKER, StoreError, StoreExistsError, StoreLockedError, StoreWriter
+from rcnav.sim.backend_c import rollout_c
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.dataset import open_dataset
+from rcnav.sim.generate import generate
+from rcnav.sim.store import MARKER, StoreError, StoreExistsError, StoreLockedError, StoreWriter
 
 CFG = RolloutConfig(world="corridor_blink", steps=3000, chunk_steps=1000, seed=3)
 

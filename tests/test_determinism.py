@@ -22,7 +22,7 @@ def digest(path: Path) -> dict:
 
 
 def rcnav(*args, env=None):
-    run = subprocess.run([sys.executable, "-m", "analysis.cli", *args], capture_output=True, text=True,
+    run = subprocess.run([sys.executable, "-m", "rcnav.analysis.cli", *args], capture_output=True, text=True,
                          env={**os.environ, **(env or {})})
     assert run.returncode == 0, run.stderr
     return run
@@ -88,7 +88,7 @@ def test_mjx_batch_split_over_devices_agrees_with_one_device(tmp_path):
     float32 rounding of the one-device run (not bitwise: the per-device batch differs)."""
     import numpy as np
 
-    from sim.dataset import open_dataset
+    from rcnav.sim.dataset import open_dataset
 
     # the one-device run is test_same_command_same_bytes' MJX command: its compiled program
     # comes from the persistent cache when that test ran first

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mjcf.constants import HIDDEN_Z
-from sim import dynamics
-from sim.params import host_params
+from rcnav.mjcf.constants import HIDDEN_Z
+from rcnav.sim import dynamics
+from rcnav.sim.params import host_params
 
 
 def test_target_capture_and_refractory(worlds):

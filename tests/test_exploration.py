@@ -4,11 +4,11 @@
 import numpy as np
 import pytest
 
-from mjcf.mazes import HAND_MAZES, labmaze_layout, maze_spec
-from sim.backend_c import rollout_c
-from sim.config import RolloutConfig
-from sim.exploration import LOITER_RADIUS, LOITER_WINDOW, exploration_figures, loitering
-from sim.world import make_world
+from rcnav.mjcf.mazes import HAND_MAZES, labmaze_layout, maze_spec
+from rcnav.sim.backend_c import rollout_c
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.exploration import LOITER_RADIUS, LOITER_WINDOW, exploration_figures, loitering
+from rcnav.sim.world import make_world
 
 
 def test_loitering_of_hand_made_trajectories():
@@ -83,8 +83,8 @@ def test_explorer_covers_worlds_with_loops(name, compact, steps):
 
 
 def test_wall_islands_tell_loops_apart():
-    from mjcf import load_world
-    from mjcf.mazes import maze_spec, perfect_maze
+    from rcnav.mjcf import load_world
+    from rcnav.mjcf.mazes import maze_spec, perfect_maze
 
     for name in ("corridor", "corridor_blink", "maze64", "maze64_moving", "symmetric29"):
         assert load_world(name).wall_islands == 0, name            # the paper's worlds: no loops

@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 import zarr
 
-import sim.store as store_module
-from analysis.cli import main
-from sim.check import check_store
-from sim.config import RolloutConfig
-from sim.dataset import open_dataset
-from sim.store import MARKER, StoreError, StoreWriteError, StoreWriter
+import rcnav.sim.store as store_module
+from rcnav.analysis.cli import main
+from rcnav.sim.check import check_store
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.dataset import open_dataset
+from rcnav.sim.store import MARKER, StoreError, StoreWriteError, StoreWriter
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 
@@ -122,12 +122,12 @@ BATCH_CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, se
 
 @pytest.fixture(scope="module")
 def clean_batch(tmp_path_factory):
-    from sim.generate import generate_batch
+    from rcnav.sim.generate import generate_batch
     return generate_batch(BATCH_CFG, tmp_path_factory.mktemp("clean"), 2, backend="mjx", progress=False)
 
 
 def test_disk_full_in_an_mjx_batch_resumes(tmp_path, monkeypatch, clean_batch):
-    from sim.generate import generate_batch
+    from rcnav.sim.generate import generate_batch
 
     cfg, reference = BATCH_CFG, clean_batch
     with disk_full(monkeypatch, chunk=1, after_writes=3):
@@ -140,7 +140,7 @@ def test_disk_full_in_an_mjx_batch_resumes(tmp_path, monkeypatch, clean_batch):
 
 def test_a_second_writer_is_refused_and_changes_nothing(tmp_path, capsys):
     out = tmp_path / "busy.zarr"
-    first = subprocess.Popen([sys.executable, "-m", "analysis.cli", "generate", "--world", "corridor",
+    first = subprocess.Popen([sys.executable, "-m", "rcnav.analysis.cli", "generate", "--world", "corridor",
                               "--steps", "2000000", "--chunk-steps", "1000", "--out", str(out), "--quiet"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -234,8 +234,8 @@ def test_check_names_the_damage_and_the_loader_refuses_it(sound, tmp_path, capsy
 def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch, clean_batch):
     import jax.numpy as jnp
 
-    from sim.backend_mjx import MjxRollout
-    from sim.generate import generate_batch
+    from rcnav.sim.backend_mjx import MjxRollout
+    from rcnav.sim.generate import generate_batch
 
     cfg, clean = BATCH_CFG, clean_batch
     real = MjxRollout.initial_carry
@@ -258,8 +258,8 @@ def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch,
 
 KILLED_BATCH = """
 import sys
-from sim.config import RolloutConfig
-from sim.generate import generate_batch
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.generate import generate_batch
 
 if __name__ == "__main__":        # the writers are spawned processes: they import this file
     cfg = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=200, seed=5)
@@ -268,7 +268,7 @@ if __name__ == "__main__":        # the writers are spawned processes: they impo
 
 
 def test_sigkill_of_a_batch_with_writer_processes_resumes_bit_identical(tmp_path):
-    from sim.generate import store_name
+    from rcnav.sim.generate import store_name
 
     script = tmp_path / "batch.py"
     script.write_text(KILLED_BATCH)

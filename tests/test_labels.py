@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from mjcf.labels import geodesic_distances, label_grid
-from mjcf.spec import parse_world
-from sim import labels
-from sim.params import host_params
+from rcnav.mjcf.labels import geodesic_distances, label_grid
+from rcnav.mjcf.spec import parse_world
+from rcnav.sim import labels
+from rcnav.sim.params import host_params
 
 # Two rooms side by side, joined only at the bottom. A point just left of the middle
 # wall is closer (straight line) to the right room's point, but nearer along the floor

@@ -3,8 +3,8 @@
 import numpy as np
 from scipy.ndimage import label
 
-from mjcf.mazes import expand, labmaze_layout, perfect_maze
-from mjcf.spec import parse_world
+from rcnav.mjcf.mazes import expand, labmaze_layout, perfect_maze
+from rcnav.mjcf.spec import parse_world
 
 
 def test_perfect_maze_is_a_tree():

@@ -10,11 +10,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sim.backend_mjx import MjxRollout, put
-from sim.config import RolloutConfig
-from sim.dataset import open_dataset
-from sim.generate import generate_batch, store_name
-from sim.store import StoreExistsError, StoreWriter
+from rcnav.sim.backend_mjx import MjxRollout, put
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.dataset import open_dataset
+from rcnav.sim.generate import generate_batch, store_name
+from rcnav.sim.store import StoreExistsError, StoreWriter
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 

@@ -12,12 +12,12 @@ import os
 import numpy as np
 import pytest
 
-import mjcf
-from sim.backend_c import rollout_c
-from sim.backend_mjx import MjxRollout, rollout_mjx
-from sim.config import RolloutConfig
-from sim.dataset import open_dataset
-from sim.generate import generate_batch, store_name
+from rcnav import mjcf
+from rcnav.sim.backend_c import rollout_c
+from rcnav.sim.backend_mjx import MjxRollout, rollout_mjx
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.dataset import open_dataset
+from rcnav.sim.generate import generate_batch, store_name
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 

@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim.mjx_import import MjxVersionError, check_pair, installed_pair, load_mjx, release
+from rcnav.sim.mjx_import import MjxVersionError, check_pair, installed_pair, load_mjx, release
 
 # The parts of rcnav's robot that MJX must handle: a planar base (slide, slide, hinge),
 # a sphere chassis, a box wall, a rangefinder and a touch sensor, velocity actuators.
@@ -85,7 +85,7 @@ def test_cli_names_a_mismatched_pair_in_one_line(tmp_path):
         "import importlib.metadata as md, sys\n"
         "real = md.version\n"
         "md.version = lambda name: '3.17.0' if name == 'mujoco-mjx' else real(name)\n"
-        "from analysis.cli import main\n"
+        "from rcnav.analysis.cli import main\n"
         "code = main(sys.argv[1:])\n"
         "assert 'mujoco.mjx' not in sys.modules\n"
         "sys.exit(code)\n")

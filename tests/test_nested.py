@@ -11,10 +11,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import reservoir as R
-from reservoir.nested import Readout, decide, make_layout, nested_cross_validate
-from reservoir.network import harvest
-from reservoir.readout import UnderdeterminedWarning, fisher_values, solve_readout
+from rcnav import reservoir as R
+from rcnav.reservoir.nested import Readout, decide, make_layout, nested_cross_validate
+from rcnav.reservoir.network import harvest
+from rcnav.reservoir.readout import UnderdeterminedWarning, fisher_values, solve_readout
 
 N_IN = 6
 

@@ -6,17 +6,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from sim import agent as A
-from sim.controller import ControllerParams
-from sim.params import host_params
-from sim.resample import resample_records
+from rcnav.sim import agent as A
+from rcnav.sim.controller import ControllerParams
+from rcnav.sim.params import host_params
+from rcnav.sim.resample import resample_records
 
 
 @pytest.mark.parametrize("name", ["corridor_blink", "maze64_moving", "ring"])
 def test_agent_step_numpy_equals_jax(worlds, name):
     if name == "ring":        # walls with an island: the explorer's side switches are on
-        from mjcf.mazes import HAND_MAZES, maze_spec
-        from sim.world import make_world
+        from rcnav.mjcf.mazes import HAND_MAZES, maze_spec
+        from rcnav.sim.world import make_world
         w = make_world(maze_spec("ring", HAND_MAZES["ring"]))
         c = ControllerParams(switch_steps=2.0, circling_steps=5.0, circling_deg=10.0)   # switches often
     else:

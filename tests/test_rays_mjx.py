@@ -14,12 +14,12 @@ import mujoco
 import numpy as np
 import pytest
 
-import mjcf
-from mjcf import constants as C
-from sim import readings
-from sim.mjx_import import load_mjx
-from sim.rays_mjx import CELL, RayCandidates, cast, world_regions
-from sim.world import make_world
+from rcnav import mjcf
+from rcnav.mjcf import constants as C
+from rcnav.sim import readings
+from rcnav.sim.mjx_import import load_mjx
+from rcnav.sim.rays_mjx import CELL, RayCandidates, cast, world_regions
+from rcnav.sim.world import make_world
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 

@@ -7,12 +7,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjcf import constants as C
-from mjcf.spec import parse_world
-from sim import readings
-from sim.backend_c import RayCaster
-from sim.params import host_params
-from sim.world import make_world
+from rcnav.mjcf import constants as C
+from rcnav.mjcf.spec import parse_world
+from rcnav.sim import readings
+from rcnav.sim.backend_c import RayCaster
+from rcnav.sim.params import host_params
+from rcnav.sim.world import make_world
 
 ROOM = """
 #######
@@ -60,7 +60,7 @@ def test_distance_and_colour_against_geometry(room, heading_deg):
         assert r.distance[i] == pytest.approx(want, abs=1e-6)
         assert r.colour[i] == pytest.approx(C.COLOUR_CODE[kind] if want < 1 else 0.0)
     # the rim-mounted rangefinder sensors (in the exported model) read the same distance
-    import mjcf
+    from rcnav import mjcf
     model = mjcf.compile_model(room.spec, rangefinders=True)
     ids = mjcf.model_ids(model)
     full = mujoco.MjData(model)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.cli import main
+from rcnav.analysis.cli import main
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 
@@ -23,7 +23,7 @@ def stores(tmp_path_factory):
 
 
 def test_frames_show_the_robot_where_its_pose_projects(stores):
-    from analysis.render import RenderConfig, Replay
+    from rcnav.analysis.render import RenderConfig, Replay
 
     replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="top", rays=False), stores / "train")
     try:
@@ -87,7 +87,7 @@ def test_bad_input(stores, tmp_path, capsys, monkeypatch):
 
     import ctypes.util
 
-    from analysis.render import RenderError, select_gl
+    from rcnav.analysis.render import RenderError, select_gl
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     monkeypatch.setattr(ctypes.util, "find_library", lambda name: None)
     with pytest.raises(RenderError, match="libosmesa6"):
@@ -97,7 +97,7 @@ def test_bad_input(stores, tmp_path, capsys, monkeypatch):
 def test_top_view_composite_equals_a_full_render(stores):
     """The top view draws its moving layer over a background rendered once, by depth: the
     pixels must be those of rendering the whole scene each frame."""
-    from analysis.render import RenderConfig, Replay
+    from rcnav.analysis.render import RenderConfig, Replay
 
     replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="top", rays=False))
     try:

@@ -9,8 +9,8 @@ import jax
 import numpy as np
 import pytest
 
-from analysis.experiments import EXPERIMENTS, KidnapTest, Scale
-from analysis.reproduce import dataset_path, reproduce
+from rcnav.analysis.experiments import EXPERIMENTS, KidnapTest, Scale
+from rcnav.analysis.reproduce import dataset_path, reproduce
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 
@@ -47,11 +47,11 @@ def test_figures_are_images(run):
 
 def test_table_numbers_are_the_trainings(run):
     """Table 1's errors, read back, equal a separate cross-validation of the same stores."""
-    import reservoir as R
-    from reservoir.metrics import rates
-    from analysis.reproduce import SELECTED_INPUT_SCALINGS
-    from reservoir.nested import Readout, nested_cross_validate
-    from sim.dataset import open_dataset
+    from rcnav import reservoir as R
+    from rcnav.reservoir.metrics import rates
+    from rcnav.analysis.reproduce import SELECTED_INPUT_SCALINGS
+    from rcnav.reservoir.nested import Readout, nested_cross_validate
+    from rcnav.sim.dataset import open_dataset
 
     out, tables = run
     rows = {int(r["experiment"]): r for r in csv.DictReader(open(out / "table1.csv"))}
@@ -81,8 +81,8 @@ def test_table_numbers_are_the_trainings(run):
 def test_rerun_reuses_the_datasets_and_adds_videos(run, tmp_path):
     import imageio_ffmpeg
 
-    from analysis.reproduce import VIDEO_FRAMES
-    from sim.dataset import open_dataset
+    from rcnav.analysis.reproduce import VIDEO_FRAMES
+    from rcnav.sim.dataset import open_dataset
 
     out, tables = run
     before = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*/*.zarr/rcnav_commit.json")}

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from sim.resample import block_heading, block_majority, block_mean
+from rcnav.sim.resample import block_heading, block_majority, block_mean
 
 
 def test_block_mean_and_majority_against_loops():

@@ -13,8 +13,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import reservoir as R
-from reservoir.readout import block_statistics, fit_folds
+from rcnav import reservoir as R
+from rcnav.reservoir.readout import block_statistics, fit_folds
 
 N_IN = 7
 

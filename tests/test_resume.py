@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from sim.config import RolloutConfig
-from sim.generate import generate
-from sim.store import MARKER, StoreExistsError
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.generate import generate
+from rcnav.sim.store import MARKER, StoreExistsError
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 
@@ -27,7 +27,7 @@ def digest(path: Path) -> dict:
 
 
 def cli(out, *extra):
-    return [sys.executable, "-m", "analysis.cli", "generate", *ARGS, "--out", str(out), *extra]
+    return [sys.executable, "-m", "rcnav.analysis.cli", "generate", *ARGS, "--out", str(out), *extra]
 
 
 def committed(out: Path) -> int:

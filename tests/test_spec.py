@@ -2,9 +2,9 @@
 
 import pytest
 
-import mjcf
-from mjcf.registry import PAPER_WORLDS
-from mjcf.spec import SpecError, parse_world
+from rcnav import mjcf
+from rcnav.mjcf.registry import PAPER_WORLDS
+from rcnav.mjcf.spec import SpecError, parse_world
 
 GOOD = """
 #####

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import pytest
 
-import mjcf
-from mjcf.spec import spec_from_dict
-from sim.config import RolloutConfig
-from sim.dataset import WorldChangedWarning, open_dataset, store_world
-from sim.generate import generate
+from rcnav import mjcf
+from rcnav.mjcf.spec import spec_from_dict
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.dataset import WorldChangedWarning, open_dataset, store_world
+from rcnav.sim.generate import generate
 
 
 @pytest.mark.parametrize("name", ["corridor_blink", "maze64_moving", "corridor"])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.io import savemat
 
-from analysis.cli import main
+from rcnav.analysis.cli import main
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 
@@ -39,7 +39,7 @@ def test_import_npz_and_mat_then_train(tmp_path, capsys):
                         "--inputs-key", "u", "--event-key", "ev", "--location-key", "loc",
                         "--label-base", "1"], capsys)
     assert code == 0, err
-    from sim.dataset import open_dataset
+    from rcnav.sim.dataset import open_dataset
     a, b = open_dataset(tmp_path / "a.zarr"), open_dataset(tmp_path / "b.zarr")
     for d in (a, b):
         np.testing.assert_array_equal(d["inputs"], inputs)

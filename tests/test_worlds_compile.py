@@ -5,9 +5,9 @@ import mujoco
 import numpy as np
 import pytest
 
-import mjcf
-from mjcf import constants as C
-from sim.mjx_import import load_mjx
+from rcnav import mjcf
+from rcnav.mjcf import constants as C
+from rcnav.sim.mjx_import import load_mjx
 
 
 @pytest.mark.slow

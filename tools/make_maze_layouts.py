@@ -3,7 +3,7 @@ pasted into mjcf/worlds/*.toml, which are the source of truth from then on)."""
 
 import numpy as np
 
-from mjcf.mazes import expand, perfect_maze
+from rcnav.mjcf.mazes import expand, perfect_maze
 
 MAZE64_SEED = 7
 
