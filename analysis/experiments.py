@@ -72,3 +72,6 @@ PAPER_SCALE = Scale()
 # a tenth of the paper's control steps (120-360 samples), 5 reservoirs of 50 neurons (so that the
 # fits stay overdetermined: 80-300 training samples for 51 weights)
 QUICK_SCALE = Scale(steps_factor=0.1, seeds=5, neurons=50, kidnap=KidnapTest(trajectories=1, steps=20_000))
+# the smallest run that exercises every step (6,000 control steps per dataset, 2 reservoirs of
+# 20 neurons): to see the pipeline work in about a minute, not to read its numbers
+SMOKE_SCALE = Scale(steps_factor=0.0, seeds=2, neurons=20, kidnap=KidnapTest(trajectories=1, steps=6000, every=2000))

@@ -33,7 +33,8 @@ _LAZY = {
     "WorldSpec": "rcnav.mjcf", "RolloutConfig": "rcnav.sim.config", "TrainConfig": "rcnav.analysis.train",
     "TrainResult": "rcnav.analysis.train", "Reproduction": "rcnav.analysis.reproduce",
     "Scale": "rcnav.analysis.experiments", "PAPER_SCALE": "rcnav.analysis.experiments",
-    "QUICK_SCALE": "rcnav.analysis.experiments", "EXPERIMENTS": "rcnav.analysis.experiments",
+    "QUICK_SCALE": "rcnav.analysis.experiments", "SMOKE_SCALE": "rcnav.analysis.experiments",
+    "KidnapTest": "rcnav.analysis.experiments", "EXPERIMENTS": "rcnav.analysis.experiments",
 }
 _SUBPACKAGES = ("mjcf", "sim", "reservoir", "analysis")
 

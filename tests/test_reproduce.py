@@ -9,13 +9,12 @@ import jax
 import numpy as np
 import pytest
 
-from rcnav.analysis.experiments import EXPERIMENTS, KidnapTest, Scale
+from rcnav.analysis.experiments import EXPERIMENTS, SMOKE_SCALE
 from rcnav.analysis.reproduce import dataset_path, reproduce
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 
-TINY = Scale(steps_factor=0.0, seeds=2, neurons=20,
-             kidnap=KidnapTest(trajectories=1, steps=6000, every=2000))
+TINY = SMOKE_SCALE
 
 
 @pytest.fixture(scope="module")
