@@ -74,6 +74,7 @@ def test_existing_output_is_kept(tmp_path, capsys):
     assert out.read_bytes() == b"precious"
 
 
+@pytest.mark.subprocess
 def test_no_traceback_from_the_console_script(tmp_path):
     run = subprocess.run([sys.executable, "-m", "rcnav.analysis.cli", "generate", "--world", "maze64",
                           "--steps", "-5", "--out", str(tmp_path / "x")], capture_output=True, text=True)

@@ -85,6 +85,7 @@ def chunk(value):
     return {k: np.full(s, value) for k, s in shapes.items()}
 
 
+@pytest.mark.subprocess
 def test_partial_store_is_not_valid_and_second_writer_refused(tmp_path):
     w = writer(tmp_path / "p.zarr")
     w.write_chunk(0, chunk(0.5), None)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]   # not in the fast subset (-m 'not slow')
 
 
 def digest(path: Path) -> dict:
@@ -28,7 +28,7 @@ def rcnav(*args, env=None):
     return run
 
 
-@pytest.mark.parametrize("backend", ["c", "mjx"])
+@pytest.mark.parametrize("backend", ["c", pytest.param("mjx", marks=pytest.mark.mjx)])
 def test_same_command_same_bytes(tmp_path, backend):
     args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
             "--batch", "2", "--backend", backend, "--full-rate", "--quiet"]
@@ -83,6 +83,7 @@ def test_seeds_split_over_devices_give_the_same_table(store, tmp_path, one_devic
                     assert many[key] == value
 
 
+@pytest.mark.mjx
 def test_mjx_batch_split_over_devices_agrees_with_one_device(tmp_path):
     """The batch axis sharded over 2 XLA CPU devices (own subprocesses): every store within
     float32 rounding of the one-device run (not bitwise: the per-device batch differs)."""

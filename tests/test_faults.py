@@ -126,6 +126,7 @@ def clean_batch(tmp_path_factory):
     return generate_batch(BATCH_CFG, tmp_path_factory.mktemp("clean"), 2, backend="mjx", progress=False)
 
 
+@pytest.mark.mjx
 def test_disk_full_in_an_mjx_batch_resumes(tmp_path, monkeypatch, clean_batch):
     from rcnav.sim.generate import generate_batch
 
@@ -138,6 +139,7 @@ def test_disk_full_in_an_mjx_batch_resumes(tmp_path, monkeypatch, clean_batch):
         assert digest(a) == digest(b)
 
 
+@pytest.mark.subprocess
 def test_a_second_writer_is_refused_and_changes_nothing(tmp_path, capsys):
     out = tmp_path / "busy.zarr"
     first = subprocess.Popen([sys.executable, "-m", "rcnav.analysis.cli", "generate", "--world", "corridor",
@@ -231,6 +233,7 @@ def test_check_names_the_damage_and_the_loader_refuses_it(sound, tmp_path, capsy
         assert not (tmp_path / "t").exists()
 
 
+@pytest.mark.mjx
 def test_nan_in_one_batch_element_is_guarded_and_recorded(tmp_path, monkeypatch, clean_batch):
     import jax.numpy as jnp
 
@@ -267,6 +270,8 @@ if __name__ == "__main__":        # the writers are spawned processes: they impo
 """
 
 
+@pytest.mark.subprocess
+@pytest.mark.mjx
 def test_sigkill_of_a_batch_with_writer_processes_resumes_bit_identical(tmp_path):
     from rcnav.sim.generate import store_name
 

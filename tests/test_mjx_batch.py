@@ -16,7 +16,7 @@ from rcnav.sim.dataset import open_dataset
 from rcnav.sim.generate import generate_batch, store_name
 from rcnav.sim.store import StoreExistsError, StoreWriter
 
-pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
 CFG = RolloutConfig(world="corridor_blink", steps=400, chunk_steps=200, seed=3)
 

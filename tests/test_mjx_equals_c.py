@@ -19,7 +19,7 @@ from rcnav.sim.config import RolloutConfig
 from rcnav.sim.dataset import open_dataset
 from rcnav.sim.generate import generate_batch, store_name
 
-pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
 STEPS = 500
 

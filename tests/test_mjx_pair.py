@@ -60,6 +60,7 @@ def test_installed_pair_is_one_release():
     check_pair(mujoco_version, mjx_version)
 
 
+@pytest.mark.mjx
 def test_mjx_puts_and_steps_like_c_mujoco():
     """Put a model with every kind of part rcnav uses, step it 50 times in MJX and in C
     MuJoCo from the same controls: the same trajectory and readings within float32."""
@@ -78,6 +79,7 @@ def test_mjx_puts_and_steps_like_c_mujoco():
     np.testing.assert_allclose(np.asarray(dx.sensordata), data.sensordata, atol=1e-3)
 
 
+@pytest.mark.subprocess
 def test_cli_names_a_mismatched_pair_in_one_line(tmp_path):
     """With mujoco-mjx reported as another release, ``rcnav generate --backend mjx`` stops
     with one line naming both versions, before MJX is imported, and writes nothing."""

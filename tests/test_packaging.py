@@ -12,6 +12,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.subprocess
 @pytest.mark.slow
 def test_wheel_adds_only_rcnav_at_top_level(tmp_path):
     """Builds the wheel of this checkout (setuptools from the index, as pyproject asks) and
@@ -29,6 +30,7 @@ def test_wheel_adds_only_rcnav_at_top_level(tmp_path):
     assert "rcnav = rcnav.analysis.cli:main" in entry
 
 
+@pytest.mark.subprocess
 def test_import_is_light_and_every_name_resolves():
     """``import rcnav`` loads neither MuJoCo nor JAX; each public name then resolves."""
     code = ("import sys, rcnav\n"

@@ -21,7 +21,7 @@ from rcnav.sim.mjx_import import load_mjx
 from rcnav.sim.rays_mjx import CELL, RayCandidates, cast, world_regions
 from rcnav.sim.world import make_world
 
-pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
 POSES = 600
 

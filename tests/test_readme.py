@@ -24,6 +24,7 @@ def test_the_section_has_examples():
     assert len(blocks) >= 4 and all("rcnav." in b for b in blocks)
 
 
+@pytest.mark.subprocess
 @pytest.mark.slow
 def test_readme_python_examples_run(tmp_path):
     script = "\n".join(api_examples())

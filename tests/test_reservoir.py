@@ -214,6 +214,7 @@ def test_grid_equals_separate_runs(reservoirs):
         assert np.abs(single[0] - conf[i]).sum() <= 2
 
 
+@pytest.mark.subprocess
 def test_seeds_split_over_devices_equal_one_device(tmp_path, reservoirs):
     """The same cross-validation on 4 CPU devices (a subprocess) gives the same counts."""
     u = smooth_inputs(300, seed=6)

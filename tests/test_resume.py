@@ -16,7 +16,7 @@ from rcnav.sim.config import RolloutConfig
 from rcnav.sim.generate import generate
 from rcnav.sim.store import MARKER, StoreExistsError
 
-pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
+pytestmark = [pytest.mark.slow, pytest.mark.subprocess]   # not in the fast subset (-m 'not slow')
 
 ARGS = ["--world", "corridor_blink", "--steps", "8000", "--chunk-steps", "1000", "--seed", "7", "--quiet"]
 

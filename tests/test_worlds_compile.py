@@ -10,6 +10,7 @@ from rcnav.mjcf import constants as C
 from rcnav.sim.mjx_import import load_mjx
 
 
+@pytest.mark.mjx
 @pytest.mark.slow
 @pytest.mark.parametrize("name", mjcf.world_names())
 def test_compiles_in_mujoco_and_mjx(name):
