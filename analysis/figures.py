@@ -10,7 +10,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rcnav.mjcf import load_world  # noqa: E402
 
 from .world_plot import draw_world  # noqa: E402
 
@@ -54,7 +53,7 @@ def figure4(results, path: Path) -> Path:
     fig, axes = plt.subplots(1, len(loc), figsize=(6 * len(loc), 6), squeeze=False)
     for ax, r in zip(axes[0], loc):
         d = r.figure_data
-        spec = load_world(r.experiment.world)
+        spec = d["world"]                         # the store's own copy of its world
         draw_world(spec, ax=ax, labels=False, alpha=0.6)
         points = np.asarray(spec.location_points)
         n = len(d["classes"])
@@ -75,9 +74,9 @@ def figure4(results, path: Path) -> Path:
     return path
 
 
-def figure5(kidnap: dict, world: str, path: Path) -> Path:
+def figure5(kidnap: dict, path: Path) -> Path:
     ex = kidnap["example"]
-    spec = load_world(world)
+    spec = ex["world"]                            # the kidnapping store's own copy of its world
     points = np.asarray(spec.location_points)
     fig, (ax, hx) = plt.subplots(1, 2, figsize=(13, 6))
     draw_world(spec, ax=ax, labels=False, alpha=0.6)
@@ -112,9 +111,6 @@ def figure5(kidnap: dict, world: str, path: Path) -> Path:
 
 
 def write_all(out: Path, results, kidnap: dict) -> dict[str, Path]:
-    from .experiments import EXPERIMENTS, KidnapTest
-
-    world = EXPERIMENTS[KidnapTest().train_experiment - 1].world
     return {"figure3": figure3(results, out / "figure3_events.png"),
             "figure4": figure4(results, out / "figure4_occupancy.png"),
-            "figure5": figure5(kidnap, world, out / "figure5_kidnapping.png")}
+            "figure5": figure5(kidnap, out / "figure5_kidnapping.png")}

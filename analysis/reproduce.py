@@ -217,9 +217,9 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
                     choices[label] = choices.get(label, 0) + 1
         predicted, outputs = result.predictions["predicted"], result.predictions["outputs"]
         stored = open_dataset(store)
-        pose = np.asarray(stored["pose"])
+        pose, world = np.asarray(stored["pose"]), store_world(stored)   # the store's own copy of its world
         if not reject:
-            points = np.asarray(store_world(stored).location_points, np.float64)
+            points = np.asarray(world.location_points, np.float64)
             known = classes >= 0
             d = np.linalg.norm(points[predicted[:, known]] - pose[None, known, :2], axis=-1)
             dist.append(float(d.mean()))
@@ -227,7 +227,7 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
             from rcnav import reservoir as R
             task = R.Task(data.n_classes, reject)
             figure = {"classes": classes, "predicted": predicted[0], "outputs": outputs[0], "pose": pose,
-                      "folds": e.folds, "task": task}
+                      "folds": e.folds, "task": task, "world": world}
     total = sum(v for k, v in choices.items() if k.startswith("ridge"))
     return ExperimentResult(
         e, samples, {r: {k: np.array(v) for k, v in d.items()} for r, d in errors.items()},
@@ -266,7 +266,7 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
     import jax
 
     from rcnav import reservoir as R
-    from rcnav.sim.dataset import open_dataset
+    from rcnav.sim.dataset import open_dataset, store_world
 
     from .train import load_task_data
 
@@ -297,7 +297,8 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
                     never += 1
         if t == 0:
             example = {"pose": np.asarray(trial["pose"]), "truth": truth, "predicted": predicted[0],
-                       "outputs": outputs[0], "kidnaps": [(s // factor, loc) for s, loc in k.kidnaps()]}
+                       "outputs": outputs[0], "kidnaps": [(s // factor, loc) for s, loc in k.kidnaps()],
+                       "world": store_world(trial)}
     recovery = np.array(recovery)
     return {"recovery": recovery, "never": never, "median": float(np.median(recovery)) if len(recovery) else None,
             "kidnaps": len(k.kidnaps()) * k.trajectories, "seeds": seeds, "example": example,
