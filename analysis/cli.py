@@ -14,6 +14,7 @@ import sys
 import tomllib
 from pathlib import Path
 from rcnav.errors import RcnavError
+from rcnav.kinds import BackendChoice, Readout, Task, View, values
 
 
 class UserError(RcnavError):
@@ -193,10 +194,11 @@ def cmd_reproduce(args) -> int:
     tables = reproduce(args.out, QUICK_SCALE if args.quick else PAPER_SCALE, trajectories=args.trajectories,
                        seeds=args.seeds, progress=not args.quiet, videos=args.videos)
     print(Path(args.out, "table1.md").read_text())
+    print(Path(args.out, "timings.md").read_text())
     missed = [name for name, ok, _ in tables["targets"] if not ok]
     print(f"targets met: {len(tables['targets']) - len(missed)} of {len(tables['targets'])}"
           + (f" (not met: {'; '.join(missed)})" if missed else ""))
-    print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, figure3-5 PNGs"
+    print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, timings.md, figure3-5 PNGs"
           + (", videos/*.mp4" if args.videos else ""))
     return 0
 
@@ -287,7 +289,7 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--full-rate", action=argparse.BooleanOptionalAction, default=None,
                    help="also store every control step (default: on for one rollout, off for a batch)")
     g.add_argument("--no-noise", action="store_true", help="no Gaussian noise on distances")
-    g.add_argument("--backend", choices=("c", "mjx", "auto"), default="auto",
+    g.add_argument("--backend", choices=values(BackendChoice), default="auto",
                    help="c: C MuJoCo, one process per core; mjx: one vmapped batch (GPU); "
                         "auto: mjx for batches >= 64 on a GPU, else c")
     g.add_argument("--batch", type=_positive_int, default=1,
@@ -302,7 +304,7 @@ def parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="cross-validate reservoirs on a store (events or location)",
                        argument_default=argparse.SUPPRESS)
     t.add_argument("--data", required=True, help="a store with resampled inputs and labels")
-    t.add_argument("--task", choices=("events", "location"), required=True)
+    t.add_argument("--task", choices=values(Task), required=True)
     t.add_argument("--seeds", type=_positive_int, help="random reservoirs (default 30)")
     t.add_argument("--folds", type=int, help="contiguous cross-validation folds, >= 2 (default 3)")
     t.add_argument("--key", type=_nonneg_int, help="PRNG key of the reservoirs (default 0)")
@@ -312,7 +314,7 @@ def parser() -> argparse.ArgumentParser:
                        help="value or comma-separated grid (default: the paper's)" + (
                            "; with the nested readout, the ridges it chooses from (default 0,1e-6..1)"
                            if name == "ridge" else ""))
-    t.add_argument("--readout", choices=("nested", "paper"),
+    t.add_argument("--readout", choices=values(Readout),
                    help="nested (default): ridge and event decision chosen by nested cross-validation on "
                         "the training folds, the paper's readout beside it; paper: the paper's exact method")
     t.add_argument("--inner-folds", dest="inner_folds", type=_positive_int,
@@ -342,7 +344,7 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--data", nargs="+", required=True, help="one or more stores")
     v.add_argument("--predictions", help="an `rcnav train` output folder (predictions.npz) for the store")
     v.add_argument("--out", required=True, help="FILE.mp4 for one store, a folder for several")
-    v.add_argument("--view", choices=("top", "follow", "both"), default="top")
+    v.add_argument("--view", choices=values(View), default="top")
     v.add_argument("--width", type=_positive_int, default=640)
     v.add_argument("--height", type=_positive_int, default=480)
     v.add_argument("--fps", type=_positive_int, default=30)

@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import dataclasses
 
+from rcnav.kinds import Task
+from rcnav.sim.schema import input_columns
+
 
 @dataclasses.dataclass(frozen=True)
 class Experiment:
     id: int
     world: str
     steps: int
-    task: str            # "events" or "location"
+    task: Task
     folds: int
     paper_train: float
     paper_test: float
@@ -51,7 +54,7 @@ class KidnapTest:
 
 
 ABLATION_EXPERIMENTS = (3, 4, 5)
-DISTANCE_INPUTS = slice(0, 17)       # the 17 distances of the 35 inputs (then colours, steering)
+DISTANCE_INPUTS = input_columns("distance")   # the 17 distances of the 35 inputs (then colours, steering)
 
 PAPER_TARGETS = {"kidnap_median_steps": 7, "ablation_points": 0.02, "baseline_factor": 2.0}
 
@@ -69,9 +72,11 @@ class Scale:
 
 
 PAPER_SCALE = Scale()
-# a tenth of the paper's control steps (120-360 samples), 5 reservoirs of 50 neurons (so that the
-# fits stay overdetermined: 80-300 training samples for 51 weights)
-QUICK_SCALE = Scale(steps_factor=0.1, seeds=5, neurons=50, kidnap=KidnapTest(trajectories=1, steps=20_000))
+# The paper's data lengths and reservoirs, 5 of them instead of 30, and one kidnapping trajectory
+# instead of 4: with fewer samples or neurons the errors move by tens of points (training samples
+# ~ weights), with fewer reservoirs only the sd does (5 and 30 agree within 0.2 points on every
+# experiment: bench/results/quick-vs-full-cpu2.md).
+QUICK_SCALE = Scale(seeds=5, kidnap=KidnapTest(trajectories=1))
 # the smallest run that exercises every step (6,000 control steps per dataset, 2 reservoirs of
 # 20 neurons): to see the pipeline work in about a minute, not to read its numbers
 SMOKE_SCALE = Scale(steps_factor=0.0, seeds=2, neurons=20, kidnap=KidnapTest(trajectories=1, steps=6000, every=2000))

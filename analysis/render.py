@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rcnav.kinds import View, one_of, values
+
 from .offscreen import OffscreenView, RenderError, select_gl
 
 
@@ -24,7 +26,7 @@ from .offscreen import OffscreenView, RenderError, select_gl
 class RenderConfig:
     width: int = 640
     height: int = 480
-    view: str = "top"            # "top", "follow" or "both" (side by side)
+    view: View = "top"           # "top", "follow" or "both" (side by side)
     fps: int = 30
     stride: int = 5              # control steps per frame (full-rate data); 1 sample per frame otherwise
     start: int = 0               # first control step
@@ -32,8 +34,8 @@ class RenderConfig:
     rays: bool = True            # draw the 17 rays
 
     def validate(self) -> "RenderConfig":
-        if self.view not in ("top", "follow", "both"):
-            raise RenderError(f"view = {self.view!r}: must be 'top', 'follow' or 'both'")
+        if self.view not in values(View):
+            raise RenderError(f"view = {self.view!r}: must be {one_of(View)}")
         for name in ("width", "height"):  # H.264 with yuv420p needs even sizes
             v = getattr(self, name)
             if not (16 <= v <= 4096 and v % 2 == 0):
@@ -59,6 +61,7 @@ class Replay:
 
         from rcnav.mjcf import constants as C
         from rcnav.sim.backend_c import RayCaster
+        from rcnav.sim.params import host_params
         from rcnav.sim.dataset import open_dataset, store_world
         from rcnav.sim.world import make_world
 
@@ -82,6 +85,7 @@ class Replay:
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, config.height)
         self.mj = mujoco.MjData(self.model)
         self.rays = RayCaster(self.world)
+        self.ray_params = host_params(self.world.params)       # for step.ray_frame, as the C backend
         self.view = OffscreenView(self.model, config.width, config.height)
         # everything (the follow view), the static part (the top view's background, rendered
         # once) and the moving part (the top view's per-frame layer)
@@ -206,19 +210,19 @@ class Replay:
         import cv2
         row, step, sample = frame
         pose = self._set_state(row)
-        dist, geom = self.rays.cast(self.mj)
+        from rcnav.sim.step import ray_frame
+
+        origin, directions = ray_frame(np, self.ray_params, pose)
+        dist, geom = self.rays.cast(self.mj, origin, directions)
         if view == "top":
             background, background_depth = self._top_background(pose)
         self.view.update_scene(self.mj, self._camera(view, pose),
                                self.moving_option if view == "top" else self.option)
-        r = self.spec.robot.radius
-        angles = pose[2] + np.radians(self.C.RAY_ANGLES_DEG)
-        reach = np.where(geom >= 0, dist, r + self.spec.sensors.range)
+        reach = np.where(geom >= 0, dist, self.spec.robot.radius + self.spec.sensors.range)
         classes = np.where(geom >= 0, self.world.ids.geom_class[np.maximum(geom, 0)], 0)
-        for a, d, c in zip(angles, reach, classes) if self.config.rays else ():
+        for direction, d, c in zip(directions, reach, classes) if self.config.rays else ():
             b, g_, r_ = CLASS_BGR.get(int(c), (150, 150, 150))
-            self._add_line((pose[0], pose[1], r), (pose[0] + d * np.cos(a), pose[1] + d * np.sin(a), r),
-                           (r_ / 255, g_ / 255, b / 255, 1.0))
+            self._add_line(origin, origin + d * direction, (r_ / 255, g_ / 255, b / 255, 1.0))
         right = None
         if self.predicted is not None and sample < len(self.predicted) and self.task == "location" and len(self.points):
             p = int(self.predicted[sample])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
@@ -223,8 +224,21 @@ def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
     return out
 
 
+def timings_markdown(timings) -> str:
+    """The wall time of each stage (generation per dataset in its own process, then the wall
+    time of all of them together; training and test per experiment; figures; videos)."""
+    if not timings:
+        return "Not measured.\n"
+    import platform
+
+    lines = [f"On {os.cpu_count()} CPU cores ({platform.machine()}); datasets complete from an earlier run are "
+             "reused and not listed.", "", "| stage | seconds |", "|---|---:|"]
+    lines += [f"| {stage} | {seconds:.1f} |" for stage, seconds in timings]
+    return "\n".join(lines) + "\n"
+
+
 def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures,
-              videos: dict | None = None, ablation_warnings: list[str] = ()) -> dict:
+              videos: dict | None = None, ablation_warnings: list[str] = (), timings=()) -> dict:
     from rcnav.sim.generate import versions
 
     rows = table1_rows(results)
@@ -260,6 +274,7 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
               + (f" (quartiles {np.percentile(rec, 25):g} and {np.percentile(rec, 75):g})" if len(rec) else "")
               + f"; {kidnap['never']} never recovered before the next kidnapping.", "",
               "## Distance-only ablation", "", ablation_markdown(ablation),
+              "## Time per stage", "", timings_markdown(timings),
               "## Warnings", ""] + ([f"- exp. {r.experiment.id}: {w}" for r in results for w in r.warnings]
                                     + [f"- distance-only ablation: {w}" for w in ablation_warnings]
                                     or ["None."]) + ["",
@@ -268,6 +283,8 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
               *[f"exp. {r.experiment.id}: {dataclasses.asdict(r.experiment)}" for r in results], "```", "",
               "## Versions", "", "```", *[f"{k} {v}" for k, v in versions().items()], "```", ""]
     (out / "report.md").write_text("\n".join(lines))
+    (out / "timings.md").write_text(timings_markdown(timings))
     return {"table1": rows, "ablation": ablation, "targets": [list(c) for c in checks],
+            "timings": [[stage, seconds] for stage, seconds in timings],
             "kidnap": {k: v for k, v in kidnap.items() if k not in ("example", "recovery")},
             "kidnap_recovery": [int(v) for v in rec]}

@@ -16,6 +16,7 @@ import contextlib
 import dataclasses
 import json
 import os
+import time
 import warnings
 from pathlib import Path
 
@@ -92,29 +93,35 @@ def is_done(path: Path) -> bool:
     return is_complete(path)
 
 
-def _generate(job) -> str:
+def _generate(job) -> tuple[str, float]:
+    """Writes one dataset; returns its path and the seconds it took in its process."""
     from rcnav.sim.generate import generate
 
     config, path = job      # an incomplete store of an earlier run of this command is resumed
-    return str(generate(config, path, progress=False))
+    start = time.perf_counter()
+    return str(generate(config, path, progress=False)), time.perf_counter() - start
 
 
-def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> None:
+def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> list[tuple[str, float]]:
+    """Writes every dataset not complete yet; returns (dataset, seconds) per dataset written."""
     from rcnav.sim.config import RolloutConfig
     from rcnav.sim.generate import default_backend, generate_batch
     from rcnav.sim.processes import cpu_process_pool
 
     jobs = generation_jobs(out, scale, trajectories)
+    timings = []
     if default_backend(trajectories) == "mjx":   # many trajectories on a GPU: one MJX batch per world
         for e in EXPERIMENTS:
             steps = scale.steps(e)
             if not all(is_done(dataset_path(out, e.world, steps, t)) for t in range(trajectories)):
+                start = time.perf_counter()
                 generate_batch(RolloutConfig(world=e.world, steps=steps, seed=0, full_rate=False),
                                dataset_path(out, e.world, steps, 0).parent, trajectories, backend="mjx",
                                progress=progress)
+                timings.append((f"{e.world} x{trajectories} (MJX batch)", time.perf_counter() - start))
     jobs = [j for j in jobs if not is_done(j[1])]     # complete stores of an earlier run are reused
     if not jobs:
-        return
+        return timings
     workers = min(len(jobs), os.cpu_count() or 1)
     # the longest first, so the pool stays busy to the end
     jobs.sort(key=lambda j: -j[0].steps)
@@ -123,20 +130,23 @@ def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = Tr
                  desc="datasets (C MuJoCo)") as bar:
         futures = [(pool.submit(_generate, j), j[0].steps) for j in jobs]
         for f, steps in futures:
-            f.result()
+            path, seconds = f.result()
+            timings.append((str(Path(path).relative_to(out / "data")), seconds))
             bar.update(steps)
+    return timings
 
 
-def _train(store: Path, e: Experiment, seeds: int, arch, key: int, columns=None, prediction_seeds: int = 1):
+def _train(store: Path, e: Experiment, seeds: int, arch, key: int, columns=None, prediction_seeds: int = 1,
+           radii=(PAPER_RADIUS, BASELINE_RADIUS)):
     """``analysis.train.train`` (the nested readout and the paper's beside it) on one store,
-    at the paper's spectral radius and the memoryless baseline."""
+    at the paper's spectral radius and (by default) the memoryless baseline's."""
     from .train import TaskData, TrainConfig, load_task_data, train
 
     data = load_task_data(store, e.task)
     if columns is not None:
         data = TaskData(data.inputs[:, columns], *data[1:])
     config = TrainConfig(task=e.task, seeds=seeds, folds=e.folds, key=key, neurons=arch.n_neurons,
-                         spectral_radius=(PAPER_RADIUS, BASELINE_RADIUS), readout="nested",
+                         spectral_radius=tuple(radii), readout="nested",
                          select_input_scaling=SELECTED_INPUT_SCALINGS)
     return data, train(data, config, prediction_seeds=prediction_seeds)
 
@@ -253,7 +263,7 @@ def run_ablation(out: Path, scale: Scale, seeds: int, arch, full: dict[int, np.n
         if e.id not in ABLATION_EXPERIMENTS:
             continue
         data, result = _train(dataset_path(out, e.world, scale.steps(e), 0), e, seeds, arch, key,
-                              columns=DISTANCE_INPUTS)
+                              columns=DISTANCE_INPUTS, radii=(PAPER_RADIUS,))    # no baseline: not reported
         err = _pooled(result.confusion, False)["error"][0, :, 1]
         rows.append({"experiment": e.id, "all 35 inputs": (float(full[e.id].mean()), float(full[e.id].std())),
                      "17 distances": (float(err.mean()), float(err.std()))})
@@ -350,6 +360,7 @@ class Reproduction:
     scale: Scale
     trajectories: int
     seeds: int
+    timings: list = dataclasses.field(default_factory=list)   # (stage, seconds), in the order run
 
     def table1(self) -> list[dict]:
         """One row per experiment: both readouts' errors beside the paper's figures."""
@@ -368,15 +379,23 @@ def run_reproduction(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: 
     out = Path(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
     seeds = seeds or scale.seeds
-    generate_all(out, scale, trajectories, progress)
+    clock = time.perf_counter()
+    timings = [(f"generation: {name}", seconds) for name, seconds in generate_all(out, scale, trajectories, progress)]
+    timings.append(("generation, wall (all datasets, in parallel)", time.perf_counter() - clock))
     results = []
     for e in tqdm(EXPERIMENTS, desc="reservoirs (train + test)", unit="experiment", disable=not progress):
+        clock = time.perf_counter()
         results.append(run_experiment(out, e, scale, seeds, trajectories, arch, key))
+        timings.append((f"training + test: exp. {e.id}", time.perf_counter() - clock))
     ablation_warnings: list[str] = []
+    clock = time.perf_counter()
     with underdetermined_warnings(ablation_warnings):
         ablation = run_ablation(out, scale, seeds, arch, {r.experiment.id: r.test[0] for r in results}, key)
+    timings.append(("distance-only ablation", time.perf_counter() - clock))
+    clock = time.perf_counter()
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
-    return Reproduction(results, ablation, ablation_warnings, kidnap, scale, trajectories, seeds)
+    timings.append(("kidnapping test", time.perf_counter() - clock))
+    return Reproduction(results, ablation, ablation_warnings, kidnap, scale, trajectories, seeds, timings)
 
 
 def write_reproduction(out: str | Path, run: Reproduction, videos: bool = False, progress: bool = True) -> dict:
@@ -385,10 +404,18 @@ def write_reproduction(out: str | Path, run: Reproduction, videos: bool = False,
     from . import figures, report
 
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    timings = list(run.timings)
+    clock = time.perf_counter()
     paths = figures.write_all(out, run.results, run.kidnap)
-    clips = write_videos(out, run.scale, run.results, run.kidnap, progress) if videos else {}
+    timings.append(("figures 3-5", time.perf_counter() - clock))
+    clips = {}
+    if videos:
+        clock = time.perf_counter()
+        clips = write_videos(out, run.scale, run.results, run.kidnap, progress)
+        timings.append((f"videos ({len(clips)}, in parallel)", time.perf_counter() - clock))
     tables = report.write_all(out, run.results, run.ablation, run.kidnap, run.scale, run.trajectories, run.seeds,
-                              paths, clips, run.ablation_warnings)
+                              paths, clips, run.ablation_warnings, timings)
     (out / "results.json").write_text(json.dumps(tables, indent=1))
     return tables
 

@@ -37,10 +37,11 @@ from typing import NamedTuple
 import numpy as np
 
 from rcnav.reservoir.config import Architecture, Hyperparameters
+from rcnav.kinds import Readout, Task, values
 from rcnav.errors import RcnavError
 
 TASKS = {"events": "event", "location": "location"}
-READOUTS = ("nested", "paper")
+READOUTS = values(Readout)
 
 
 class TrainError(RcnavError, ValueError):
@@ -52,7 +53,7 @@ MAX_SEEDS = 10_000       # reservoirs trained at once (each holds its own weight
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    task: str = "events"
+    task: Task = "events"
     seeds: int = 30
     folds: int = 3
     key: int = 0                         # the reservoirs come from jax.random.PRNGKey(key)
@@ -64,7 +65,7 @@ class TrainConfig:
     bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
     ridge: tuple[float, ...] | None = None   # paper: the grid (default 0); nested: the candidates
     chunk: int = 4096
-    readout: str = "nested"
+    readout: Readout = "nested"
     inner_folds: int = 5                 # nested: inner folds per outer fold, at least
     washout: int = 5                     # nested: samples after each sub-block boundary left out
     # nested: input scalings the selected readout chooses from on the training folds (each one

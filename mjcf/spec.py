@@ -20,6 +20,7 @@ import math
 import tomllib
 from pathlib import Path
 from typing import Any
+from rcnav.kinds import ObstacleKind, one_of, values
 from rcnav.errors import RcnavError
 
 WALL, FLOOR, LOCATION, START, TARGET = "#", ".", "L", "S", "T"
@@ -74,7 +75,7 @@ class ObstacleSpec:
     towards the robot while the robot is within ``clearance`` of it turns back instead (and
     waits where it cannot), so it never pushes the robot (``sim.dynamics.obstacle_step``).
     """
-    kind: str
+    kind: ObstacleKind
     p0: tuple[float, float]
     p1: tuple[float, float]
     half_size: tuple[float, float]
@@ -296,8 +297,8 @@ def parse_world(data: dict, name: str) -> WorldSpec:
             "kind": str, "p0": "point", "p1": "point", "half_size": "point", "speed": float,
             "mean_interval_steps": float, "clearance": float}, {"kind", "p0", "half_size"})
         f.setdefault("p1", f["p0"])
-        if f["kind"] not in ("blink", "patrol"):
-            raise _err(world, f"obstacles[{i}].kind", f["kind"], "must be 'blink' or 'patrol'")
+        if f["kind"] not in values(ObstacleKind):
+            raise _err(world, f"obstacles[{i}].kind", f["kind"], f"must be {one_of(ObstacleKind)}")
         for j, h in enumerate(f["half_size"]):
             _positive(world, f"obstacles[{i}].half_size[{j}]", h, 10.0)
         if f["kind"] == "patrol":

@@ -11,10 +11,10 @@ import dataclasses
 from pathlib import Path
 from typing import Literal, NamedTuple
 
+from rcnav.kinds import Backend, BackendChoice, Task
+
 import numpy as np
 
-Backend = Literal["c", "mjx"]
-Task = Literal["events", "location"]
 
 
 class Rollout(NamedTuple):
@@ -91,7 +91,7 @@ def rollout(world="maze64", steps: int = 36_000, seed: int = 0, *, batch: int | 
 
 
 def generate(world, out, steps: int = 180_000, seed: int = 0, *, batch: int | None = None,
-             backend: Literal["c", "mjx", "auto"] = "auto", overwrite: bool = False, progress: bool = False,
+             backend: BackendChoice = "auto", overwrite: bool = False, progress: bool = False,
              **config):
     """Writes a rollout to the Zarr store ``out`` (the path returned), as ``rcnav generate``;
     with ``batch``, that many stores into the folder ``out`` (their paths returned)."""

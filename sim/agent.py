@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 from . import controller, dynamics, kinematics, labels, readings
 from .params import WorldParams
+from .schema import RECORDED
 from .xputil import clip
 
 
@@ -30,17 +31,10 @@ class AgentState(NamedTuple):
     prev_xy: object         # (2,) position at the previous step (for event lines)
 
 
-class StepRecord(NamedTuple):
-    """What one control step records (full rate)."""
-    distance: object   # (17,)
-    colour: object     # (17,)
-    contact: object    # (17,)
-    steering: object   # () in [0, 1]
-    pose: object       # (3,) x, y, heading
-    location: object   # () int32
-    event: object      # () int32
-    obstacles: object  # (K, 3) x, y, visible
-    targets: object    # (nT,) 1 where the target is in place
+# What one control step records (full rate): the recorded rows of ``schema.SCHEMA``, in its
+# order (distance, colour, contact (17,); steering () in [0, 1]; pose (3,) x, y, heading;
+# location, event () int; obstacles (K, 3) x, y, visible; targets (nT,) 1 where in place).
+StepRecord = NamedTuple("StepRecord", [(name, object) for name in RECORDED])
 
 
 def initial_state(xp, p: WorldParams, xy) -> AgentState:

@@ -1,9 +1,9 @@
 """C MuJoCo backend: one rollout on the CPU, step by step, in chunks.
 
-Each step: targets and obstacles move (``agent.world_step``), kinematics are
-updated, the 17 rays are cast in one ``mj_multiRay`` call from the chassis centre
-(distance and hit geom: the distance and colour readings), the touch sensors are
-read, ``agent.agent_step`` decides the steering, the base velocity is set from the
+Each step is ``step.control_step`` with numpy and :class:`CPhysics`: targets and
+obstacles move, the kinematics are updated, the 17 rays are cast in one ``mj_multiRay``
+call from the chassis centre (distance and hit geom: the distance and colour readings),
+the touch sensors are read, the controller steers, the base velocity is set from the
 wheel speeds and ``mj_step`` advances the physics.
 """
 
@@ -14,48 +14,47 @@ from typing import Iterator, NamedTuple
 import mujoco
 import numpy as np
 
+from rcnav.errors import RcnavError
 from rcnav.mjcf import constants as C
 
 from . import agent as A
+from . import schema
+from .carry import CARRY_FIELDS, from_carry, to_carry
 from .config import RolloutConfig
 from .noise import block_noise, rollout_key
-from .resample import resample_records
-from .store import ARRAYS
 from .params import host_params
+from .resample import resample_records
+from .step import StepInputs, control_step, healthy
+from .store import ARRAYS
 from .world import SimWorld
-from rcnav.errors import RcnavError
 
 
 class Chunk(NamedTuple):
     index: int
     full: dict        # full-rate arrays of this chunk
     resampled: dict   # resampled arrays of this chunk
-    carry: dict       # everything needed to continue after this chunk (see ``restore``)
+    carry: dict       # everything needed to continue after this chunk (``carry.to_carry``)
+    resets: list      # steps at which the physics guard restarted the rollout (``step.MAX_SPEED``)
 
 
-STATE_SIG = mujoco.mjtState.mjSTATE_INTEGRATION   # qpos, qvel, act, ctrl, mocap, warmstart, ...
+def save_carry(data: mujoco.MjData, state: A.AgentState) -> dict:
+    """The rollout's carry (``carry.to_carry``: the same named fields as the MJX backend's).
+    The noise needs no carry: it is a function of the seed and the block index."""
+    return to_carry({k: getattr(data, k) for k in CARRY_FIELDS}, state)
 
 
-def save_carry(model: mujoco.MjModel, data: mujoco.MjData, state: A.AgentState) -> dict:
-    """The rollout's carry as named arrays: the physics integration state, the sensor
-    values of the last step (the touch readings of the next) and the agent state. The
-    noise needs no carry: it is a function of the seed and the block index."""
-    physics = np.zeros(mujoco.mj_stateSize(model, STATE_SIG))
-    mujoco.mj_getState(model, data, physics, STATE_SIG)
-    out = {"physics": physics, "sensordata": data.sensordata.copy()}
-    out.update({f"agent_{k}": np.asarray(v) for k, v in state._asdict().items()})
-    return out
-
-
-def restore_carry(model: mujoco.MjModel, data: mujoco.MjData, carry: dict) -> A.AgentState:
-    mujoco.mj_setState(model, data, carry["physics"], STATE_SIG)
-    data.sensordata[:] = carry["sensordata"]
-    fields = {k: carry[f"agent_{k}"] for k in A.AgentState._fields}
-    return A.AgentState(**{k: (v if v.ndim else v[()]) for k, v in fields.items()})
+def restore_carry(data: mujoco.MjData, carry: dict) -> A.AgentState:
+    physics, state = from_carry(carry)
+    for k, v in physics.items():
+        if k == "time":
+            data.time = float(v)
+        else:
+            getattr(data, k)[:] = v
+    return A.AgentState(**{k: (v if v.ndim else v[()]) for k, v in state._asdict().items()})
 
 
 class PhysicsError(RcnavError, RuntimeError):
-    """The physics state became non-finite or left the world."""
+    """The physics state cannot be recovered: not finite even at the start pose."""
 
 
 class RayCaster:
@@ -63,23 +62,20 @@ class RayCaster:
 
     def __init__(self, world: SimWorld):
         self.model, self.ids = world.model, world.ids
-        self.angles = np.radians(C.RAY_ANGLES_DEG)
         self.geom = np.zeros(C.N_RAYS, np.int32)
         self.dist = np.zeros(C.N_RAYS, np.float64)
         self.vec = np.zeros((C.N_RAYS, 3), np.float64)
-        self.pnt = np.array([0.0, 0.0, world.spec.robot.radius])
+        self.pnt = np.zeros(3, np.float64)
         self.cutoff = float(world.spec.robot.radius + world.spec.sensors.range)
 
-    def cast(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """(distance from the chassis centre, geom id) of each ray; -1 where nothing is hit.
+    def cast(self, data: mujoco.MjData, origin, directions) -> tuple[np.ndarray, np.ndarray]:
+        """(distance from ``origin``, geom id) of each ray along ``directions`` (17, 3); -1
+        where nothing is hit (``step.ray_frame`` gives both for a pose).
 
         Uses the current kinematics of ``data`` (call ``mj_kinematics`` after moving bodies).
         """
-        x, y, heading = data.qpos[self.ids.qpos_adr]
-        direction = heading + self.angles
-        self.vec[:, 0] = np.cos(direction)
-        self.vec[:, 1] = np.sin(direction)
-        self.pnt[0], self.pnt[1] = x, y
+        self.pnt[:] = origin
+        self.vec[:] = directions
         mujoco.mj_multiRay(self.model, data, self.pnt, self.vec.reshape(-1), C.RAY_GEOMGROUP, 1,
                            self.ids.robot_body, self.geom, self.dist, None, C.N_RAYS, self.cutoff)
         return self.dist, self.geom
@@ -89,6 +85,58 @@ def reset(world: SimWorld, data: mujoco.MjData) -> None:
     """Puts the robot at the world's start pose (the model's keyframe ``start``)."""
     mujoco.mj_resetDataKeyframe(world.model, data, 0)
     mujoco.mj_forward(world.model, data)
+
+
+class CPhysics:
+    """The C MuJoCo side of ``step.control_step``: one ``MjData``, changed in place and passed
+    through; decisions that MJX takes with ``where`` are Python branches here."""
+
+    def __init__(self, world: SimWorld, p):
+        self.world, self.model, self.ids, self.p = world, world.model, world.ids, p
+        self.rays = RayCaster(world)
+
+    def pose(self, data):
+        return data.qpos[self.ids.qpos_adr]
+
+    def position(self, data):
+        return data.qpos
+
+    def velocity(self, data):
+        return data.qvel
+
+    def restart(self, data, state, ok):
+        if not ok:
+            reset(self.world, data)
+            if not healthy(np, data.qpos, data.qvel):
+                raise PhysicsError(f"world {self.world.spec.name!r}: the physics state is not finite at the start pose")
+            state = A.initial_state(np, self.p, data.qpos[self.ids.qpos_adr[:2]])
+        return data, state
+
+    def move_to(self, data, xy, moved):
+        if moved:
+            data.qpos[self.ids.qpos_adr[:2]] = xy
+        return data
+
+    def place(self, data, target_mocap, obstacle_mocap):
+        ids = self.ids
+        if len(ids.target_mocap):
+            data.mocap_pos[ids.target_mocap] = target_mocap
+        if len(ids.obstacle_mocap):
+            data.mocap_pos[ids.obstacle_mocap] = obstacle_mocap
+        mujoco.mj_kinematics(self.model, data)
+        return data
+
+    def cast(self, data, origin, directions):
+        return self.rays.cast(data, origin, directions)
+
+    def touch(self, data):
+        return data.sensordata[self.ids.touch_adr]
+
+    def advance(self, data, base_velocity, wheels):
+        data.qvel[self.ids.dof_adr] = base_velocity
+        data.ctrl[self.ids.wheel_act] = wheels
+        mujoco.mj_step(self.model, data)
+        return data
 
 
 def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
@@ -110,16 +158,14 @@ def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
     key = rollout_key(config.seed)
     state = A.initial_state(np, p, data.qpos[ids.qpos_adr[:2]])
     if carry is not None:
-        state = restore_carry(m, data, carry)
+        state = restore_carry(data, carry)
     kidnap = {step: loc for step, loc in config.kidnap}
     points = np.array(world.spec.location_points, np.float64).reshape(-1, 2)
     n_k = p.obstacle_p0.shape[0]
     factor = config.resample_factor
-    rays = RayCaster(world)
-    qpos_adr, dof_adr = ids.qpos_adr, ids.dof_adr
+    sim = CPhysics(world, p)
     n_loc, n_ev = len(world.spec.location_points), len(world.spec.events)
-    record_shapes = dict(zip(A.StepRecord._fields, [(C.N_RAYS,), (C.N_RAYS,), (C.N_RAYS,), (), (3,), (),
-                                                    (), (n_k, 3), (p.target_xy.shape[0],)]))
+    record_shapes = schema.record_shapes(schema.dims(n_k, p.target_xy.shape[0]))
     for index, start in enumerate(range(0, config.steps, config.chunk_steps)):
         if index < start_chunk:
             continue
@@ -127,29 +173,16 @@ def rollout_c(world: SimWorld, config: RolloutConfig, start_chunk: int = 0,
         noise = block_noise(key, start // factor, length // factor, factor, n_k)
         n_dist, n_wander, n_blink, n_switch = (np.asarray(x, np.float64) for x in noise)
         full = {k: np.zeros((length,) + shape, ARRAYS[k][0]) for k, shape in record_shapes.items()}
+        resets = []
         for i in range(length):
             t = start + i
-            if t in kidnap:
-                data.qpos[qpos_adr[:2]] = points[kidnap[t]]
-                state = state._replace(prev_xy=points[kidnap[t]])
-            pose = data.qpos[qpos_adr]
-            state, target_mocap, obstacle_mocap = A.world_step(np, p, state, pose[:2], n_blink[i])
-            if len(ids.target_mocap):
-                data.mocap_pos[ids.target_mocap] = target_mocap
-            if n_k:
-                data.mocap_pos[ids.obstacle_mocap] = obstacle_mocap
-            mujoco.mj_kinematics(m, data)
-            dist, geomid = rays.cast(data)
-            touch = data.sensordata[ids.touch_adr]
-            state, qvel, wheels, rec = A.agent_step(
-                np, p, c, state, pose, dist, geomid, touch, n_dist[i], n_wander[i], n_switch[i],
-                obstacle_mocap, None if steering is None else float(steering[t]))
-            data.qvel[dof_adr] = qvel
-            data.ctrl[ids.wheel_act] = wheels
-            mujoco.mj_step(m, data)
+            # a kidnapping only where one is scheduled: a Python branch, not a where per step
+            inputs = StepInputs(n_dist[i], n_wander[i], n_blink[i], n_switch[i], kidnap.get(t),
+                                None if steering is None else float(steering[t]))
+            data, state, rec, reset_now = control_step(np, sim, p, c, points, data, state, inputs)
+            if reset_now:
+                resets.append(t)
             for k, v in zip(A.StepRecord._fields, rec):
                 full[k][i] = v
-        if not np.all(np.isfinite(data.qpos)):
-            raise PhysicsError(f"non-finite physics state in chunk {index} (steps {start}..{start + length})")
         resampled = resample_records(np, full, factor, n_loc, n_ev)
-        yield Chunk(index, full, resampled, save_carry(m, data, state))
+        yield Chunk(index, full, resampled, save_carry(data, state), resets)

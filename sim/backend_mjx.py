@@ -1,20 +1,19 @@
 """MJX backend: a batch of rollouts, vmapped over seeds, ``lax.scan`` over time, in chunks.
 
-The step for one robot is the C backend's step with jax.numpy: the same
-``agent.world_step`` / ``agent.agent_step`` functions, the rays cast in one pass of
-``mjx.ray``'s intersection functions over the geoms within sensor range
-(``rays_mjx``: distance and hit geom, equal to ``mjx.ray``'s readings), touch sensors
-from MJX's sensordata.
-Batch element ``b`` uses seed ``config.seed + b``: its noise is the C backend's for
-that seed (``noise.block_noise``), so the two backends agree within float32 error.
-Each chunk is resampled on the device; while the host writes chunk k, the device
+The step for one robot is ``step.control_step`` with jax.numpy and :class:`MjxPhysics`,
+the same function the C backend runs with numpy: the rays are cast in one pass of
+``mjx.ray``'s intersection functions over the geoms within sensor range (``rays_mjx``:
+distance and hit geom, equal to ``mjx.ray``'s readings), touch sensors from MJX's
+sensordata. Batch element ``b`` uses seed ``config.seed + b``: its noise is the C
+backend's for that seed (``noise.block_noise``), so the two backends agree within float32
+error. Each chunk is resampled on the device; while the host writes chunk k, the device
 already computes chunk k + 1 (JAX's asynchronous dispatch).
 
-Physics guard: an element whose state is not finite, or whose speed exceeds
-``MAX_SPEED``, is put back to the start state (its agent state too) before it senses
-anything, so no NaN reaches a record; the steps of such resets are reported per element.
-The carry of a chunk (the physics state fields a step reads, and the agent state) is
-returned to the host with it, for resuming.
+The physics guard is the C backend's (``step``): an element whose state is not finite, or
+whose speed exceeds ``step.MAX_SPEED``, is put back to the start state (its agent state too)
+before it senses anything, so no NaN reaches a record; the steps of such resets are
+reported per element. The carry of a chunk (``carry.to_carry``'s fields) is returned to the
+host with it, for resuming.
 """
 
 from __future__ import annotations
@@ -27,16 +26,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import agent as A
+from .carry import CARRY_FIELDS, from_carry, to_carry
 from .config import RolloutConfig
 from .mjx_import import load_mjx
 from .noise import block_noise, rollout_key
 from .rays_mjx import RayCandidates, cast, world_regions
 from .resample import resample_records
+from .step import StepInputs, control_step
 from .world import SimWorld
 
 
-MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
-CARRY_FIELDS = ("qpos", "qvel", "act", "mocap_pos", "mocap_quat", "qacc_warmstart", "sensordata", "time")
 
 
 def put(x, index: np.ndarray, value):
@@ -72,6 +71,48 @@ class BatchChunk(NamedTuple):
     resampled: dict       # (B, T / factor, ...) host arrays
     resets: np.ndarray    # (B, T) bool: the physics guard reset the element at that step
     carry: list           # per element: the carry after this chunk, as named host arrays
+
+
+class MjxPhysics:
+    """The MJX side of ``step.control_step``: pure functions of an ``mjx.Data``; the model and
+    the start state are the chunk program's (traced) arguments."""
+
+    def __init__(self, mjx, ids, m, start, ray_pass):
+        self.mjx, self.ids, self.m, self.start, self.ray_pass = mjx, ids, m, start, ray_pass
+
+    def pose(self, data):
+        return data.qpos[self.ids.qpos_adr]
+
+    def position(self, data):
+        return data.qpos
+
+    def velocity(self, data):
+        return data.qvel
+
+    def restart(self, data, state, ok):
+        return jax.tree.map(lambda now, fresh: jnp.where(ok, now, fresh), (data, state), self.start)
+
+    def move_to(self, data, xy, moved):
+        return data.replace(qpos=put(data.qpos, self.ids.qpos_adr[:2], xy))     # xy: chosen by ``moved``
+
+    def place(self, data, target_mocap, obstacle_mocap):
+        mocap = data.mocap_pos
+        if len(self.ids.target_mocap):
+            mocap = put(mocap, self.ids.target_mocap, target_mocap)
+        if len(self.ids.obstacle_mocap):
+            mocap = put(mocap, self.ids.obstacle_mocap, obstacle_mocap)
+        return self.mjx.kinematics(self.m, data.replace(mocap_pos=mocap))
+
+    def cast(self, data, origin, directions):
+        return self.ray_pass(self.m, data, origin, directions)
+
+    def touch(self, data):
+        return data.sensordata[self.ids.touch_adr]
+
+    def advance(self, data, base_velocity, wheels):
+        data = data.replace(qvel=put(data.qvel, self.ids.dof_adr, base_velocity),
+                            ctrl=put(data.ctrl, self.ids.wheel_act, wheels))
+        return self.mjx.step(self.m, data)
 
 
 class MjxRollout:
@@ -125,54 +166,26 @@ class MjxRollout:
         return self._spread(jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start))
 
     def carry_to_host(self, carry) -> list[dict]:
-        """The carry of every element as named host arrays."""
+        """The carry of every element as named host arrays (``carry.to_carry``)."""
         data, state = jax.device_get(carry)
-        fields = {f"data_{k}": np.asarray(getattr(data, k)) for k in CARRY_FIELDS}
-        fields.update({f"agent_{k}": np.asarray(v) for k, v in state._asdict().items()})
-        return [{k: v[b] for k, v in fields.items()} for b in range(self.batch)]
+        return [to_carry({k: np.asarray(getattr(data, k))[b] for k in CARRY_FIELDS},
+                         jax.tree.map(lambda x: np.asarray(x)[b], state)) for b in range(self.batch)]
 
     def carry_from_host(self, carries: list[dict]):
         """The inverse of :meth:`carry_to_host`, on the start state's structure."""
-        def stacked(key):
-            return jnp.asarray(np.stack([c[key] for c in carries]))
+        parts = [from_carry(c) for c in carries]
         data0, state0 = self.initial_carry()
-        data = data0.replace(**{k: stacked(f"data_{k}").astype(getattr(data0, k).dtype) for k in CARRY_FIELDS})
-        state = A.AgentState(**{k: stacked(f"agent_{k}").astype(getattr(state0, k).dtype)
-                                for k in A.AgentState._fields})
+        data = data0.replace(**{k: jnp.asarray(np.stack([d[k] for d, _ in parts])).astype(getattr(data0, k).dtype)
+                                for k in CARRY_FIELDS})
+        state = A.AgentState(**{k: jnp.asarray(np.stack([getattr(a, k) for _, a in parts])).astype(
+            getattr(state0, k).dtype) for k in A.AgentState._fields})
         return self._spread((data, state))
 
     def _step(self, m, p, start, carry, inputs):
-        mjx, ids = self.mjx, self.world.ids
-        data, state = carry
-        n_dist, n_wander, n_blink, n_switch, kidnap, scripted = inputs
-        healthy = (jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-                   & (jnp.max(jnp.abs(data.qvel)) < MAX_SPEED))
-        data, state = jax.tree.map(lambda now, fresh: jnp.where(healthy, now, fresh), (data, state), start)
-        qpos = data.qpos
-        if self.points.shape[0]:
-            moved = kidnap >= 0
-            xy = jnp.where(moved, self.points[jnp.maximum(kidnap, 0)], qpos[ids.qpos_adr[:2]])
-            qpos = put(qpos, ids.qpos_adr[:2], xy)
-            state = state._replace(prev_xy=jnp.where(moved, xy, state.prev_xy))
-        pose = qpos[ids.qpos_adr]
-        state, target_mocap, obstacle_mocap = A.world_step(jnp, p, state, pose[:2], n_blink)
-        mocap = data.mocap_pos
-        if len(ids.target_mocap):
-            mocap = put(mocap, ids.target_mocap, target_mocap)
-        if self.n_obstacles:
-            mocap = put(mocap, ids.obstacle_mocap, obstacle_mocap)
-        data = mjx.kinematics(m, data.replace(qpos=qpos, mocap_pos=mocap))
-        direction = pose[2] + p.ray_angles
-        vec = jnp.stack([jnp.cos(direction), jnp.sin(direction), jnp.zeros_like(direction)], axis=-1)
-        pnt = jnp.array([pose[0], pose[1], p.radius])
-        dist, geom = self.ray_pass(m, data, pnt, vec)
-        touch = data.sensordata[ids.touch_adr]
-        state, qvel, wheels, record = A.agent_step(jnp, p, self.config.controller, state, pose, dist,
-                                                   geom, touch, n_dist, n_wander, n_switch, obstacle_mocap,
-                                                   None if scripted is None else scripted)
-        data = data.replace(qvel=put(data.qvel, ids.dof_adr, qvel), ctrl=put(data.ctrl, ids.wheel_act, wheels))
-        data = mjx.step(m, data)
-        return (data, state), (record, ~healthy)
+        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass)
+        data, state, record, reset = control_step(jnp, sim, p, self.config.controller, self.points, *carry,
+                                                  StepInputs(*inputs))
+        return (data, state), (record, reset)
 
     def _kidnap_schedule(self, start, length):
         kidnap = np.full(length, -1, np.int32)

@@ -18,12 +18,12 @@ from pathlib import Path
 import numpy as np
 import zarr
 
+from .schema import FIXED_DIMS, SCHEMA, dims
 from .store import ARRAYS, CARRY, SCHEMA_VERSION, StoreError, read_marker
 
-# the values these arrays may hold (inclusive), beyond being finite
-RANGES = {"distance": (0.0, 1.0), "colour": (0.0, 1.0), "contact": (0.0, 1.0), "steering": (0.0, 1.0),
-          "targets": (0.0, 1.0)}
-LABELS = ("event", "location")
+# the values these arrays may hold (inclusive), beyond being finite; labels: by the world
+RANGES = {name: f.bounds for name, f in SCHEMA.items() if isinstance(f.bounds, tuple)}
+LABELS = tuple(name for name, f in SCHEMA.items() if f.bounds == "label")
 
 
 @dataclasses.dataclass
@@ -126,7 +126,7 @@ def _check_array(array, key: str, name: str, group: str, rows: int, attrs: dict,
         problems.append(f"{key}: dtype {array.dtype}, expected {dtype}")
     if array.shape[0] != (attrs["steps"] if group == "full" else attrs["steps"] // attrs["resample_factor"]):
         problems.append(f"{key}: length {array.shape[0]} does not match steps = {attrs['steps']}")
-    trailing = {"input": 35, "ray": 17, "pose_component": 3, "obstacle_state": 3}
+    trailing = dict(FIXED_DIMS, input=dims(0, 0)["input"])     # the same in every world
     for axis, dim in enumerate(ARRAYS[name][2], start=1):
         if rollout and dim in trailing and array.shape[axis] != trailing[dim]:
             problems.append(f"{key}: dimension {dim!r} has size {array.shape[axis]}, expected {trailing[dim]}")

@@ -91,9 +91,8 @@ def open_dataset(path: str | Path, group: str = "resampled", allow_partial: bool
     if "pose" not in arrays and "inputs" not in arrays:
         raise StoreError(f"store {str(path)!r}: group {group!r} has neither 'pose' nor 'inputs'")
     if group == "full" and "inputs" not in arrays:
-        from .readings import reservoir_inputs
-        arrays = {"inputs": reservoir_inputs(np, arrays["distance"], arrays["colour"], arrays["steering"]),
-                  **arrays}
+        from .schema import reservoir_inputs
+        arrays = {"inputs": reservoir_inputs(np, arrays), **arrays}
     return Dataset(path, group, attrs, arrays, bool(marker.get("complete")))
 
 

@@ -12,11 +12,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from rcnav.kinds import Backend, BackendChoice, one_of, values
+
 from .backend_c import rollout_c
 from .batch_store import BatchStoreWriter
 from .config import ConfigError, RolloutConfig
 from .mjx_import import load_mjx
 from .processes import cpu_process_pool
+from .schema import dims as schema_dims
 from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
@@ -45,11 +48,9 @@ def store_attrs(world: SimWorld, config: RolloutConfig, backend: str) -> dict:
 def _writer_kwargs(world: SimWorld, config: RolloutConfig, backend: str, overwrite: bool) -> dict:
     """``StoreWriter`` arguments of a rollout store."""
     p = world.params
-    dims = {"input": 35, "ray": 17, "pose_component": 3, "obstacle": p.obstacle_p0.shape[0],
-            "obstacle_state": 3, "target": p.target_xy.shape[0]}
     return dict(steps=config.steps, chunk_steps=config.chunk_steps, factor=config.resample_factor,
-                dims=dims, attrs=store_attrs(world, config, backend), full_rate=config.full_rate,
-                overwrite=overwrite)
+                dims=schema_dims(p.obstacle_p0.shape[0], p.target_xy.shape[0]),
+                attrs=store_attrs(world, config, backend), full_rate=config.full_rate, overwrite=overwrite)
 
 
 def store_name(world: str, seed: int) -> str:
@@ -76,7 +77,7 @@ def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
                   disable=not progress, desc=f"{world.spec.name} seed {config.seed}") as bar:
             for chunk in rollout_c(world, config, start_chunk, writer.carry):
                 writer.write_chunk(chunk.index, chunk.resampled, chunk.full if config.full_rate else None,
-                                   chunk.carry)
+                                   chunk.carry, chunk.resets)
                 bar.update(chunk.full["pose"].shape[0])
         writer.finish()
     except BaseException:
@@ -97,7 +98,7 @@ def default_backend(batch: int) -> str:
     return "mjx" if batch >= 64 and jax.default_backend() == "gpu" else "c"
 
 
-def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, backend: str = "auto",
+def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, backend: BackendChoice = "auto",
                    overwrite: bool = False, progress: bool = True,
                    writers: int | None = None, on_chunk=None) -> list[Path]:
     """Generates ``batch`` rollouts, seeds ``config.seed .. config.seed + batch - 1``, one store
@@ -118,8 +119,8 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
         raise ConfigError(f"batch = {batch}: seeds {config.seed}..{config.seed + batch - 1} pass 2**32 - 1")
     if backend == "auto":
         backend = default_backend(batch)
-    if backend not in ("c", "mjx"):
-        raise ValueError(f"backend = {backend!r}: must be 'c', 'mjx' or 'auto'")
+    if backend not in values(Backend):
+        raise ConfigError(f"backend = {backend!r}: must be {one_of(BackendChoice)}")
     if backend == "mjx":
         load_mjx()        # a mismatched mujoco / mujoco-mjx pair stops here, before any output
     world = make_world(config.world, config.resample_factor)

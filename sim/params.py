@@ -60,7 +60,9 @@ def host_params(p: WorldParams) -> WorldParams:
         if x.dtype.kind != "f":
             return x
         return float(x) if x.ndim == 0 else x.astype(np.float64)
-    return WorldParams(*(convert(np.asarray(x)) for x in p))
+    host = WorldParams(*(convert(np.asarray(x)) for x in p))
+    # the ray angles from the degrees in double precision (the degrees are exact in float32)
+    return host._replace(ray_angles=np.radians(np.asarray(p.ray_degrees, np.float64)))
 
 
 def world_params(spec: WorldSpec, ids: ModelIds, resample_factor: int) -> WorldParams:

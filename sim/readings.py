@@ -52,7 +52,3 @@ def steering_input(xp, p: WorldParams, turn_deg):
     """The steering adjustment mapped from [-max, +max] degrees to [0, 1]."""
     return ((turn_deg + p.max_turn_deg) / (2 * p.max_turn_deg))
 
-
-def reservoir_inputs(xp, distance, colour, steering):
-    """The paper's 35 inputs (sec. 4): 17 distances, 17 colours, the steering adjustment."""
-    return xp.concatenate([distance, colour, steering[..., None]], axis=-1)

@@ -8,7 +8,7 @@ on a tie).
 
 from __future__ import annotations
 
-from .readings import reservoir_inputs
+from .schema import SCHEMA, reservoir_inputs
 
 
 def block_mean(xp, x, factor: int):
@@ -31,25 +31,24 @@ def block_majority(xp, labels, factor: int, n_classes: int, lowest: int = 0):
 
 
 def resample_records(xp, full: dict, factor: int, n_locations: int, n_events: int) -> dict:
-    """Resamples a chunk of full-rate records (``agent.StepRecord`` fields, stacked over time).
+    """Resamples a chunk of full-rate records (``agent.StepRecord`` fields, stacked over time),
+    each by its rule in ``schema.SCHEMA``.
 
     Returns:
       The resampled arrays, ``inputs`` (T, 35) first.
     """
-    distance = block_mean(xp, full["distance"], factor)
-    colour = block_mean(xp, full["colour"], factor)
-    steering = block_mean(xp, full["steering"], factor)
-    pose = full["pose"]
-    out = {
-        "inputs": reservoir_inputs(xp, distance, colour, steering),
-        "distance": distance, "colour": colour,
-        "contact": block_mean(xp, full["contact"].astype(xp.float32), factor),
-        "steering": steering,
-        "pose": xp.concatenate([block_mean(xp, pose[:, :2], factor),
-                                block_heading(xp, pose[:, 2], factor)[:, None]], axis=-1),
-        "location": block_majority(xp, full["location"], factor, n_locations + 1, lowest=-1),
-        "event": block_majority(xp, full["event"], factor, n_events + 1),
-        "obstacles": block_mean(xp, full["obstacles"], factor),
-        "targets": block_mean(xp, full["targets"].astype(xp.float32), factor),
-    }
-    return out
+    labels = {"location": (n_locations + 1, -1), "event": (n_events + 1, 0)}   # (classes, lowest)
+    out = {}
+    for name, field in SCHEMA.items():
+        if field.rule == "inputs":
+            continue
+        x = full[name]
+        if field.rule == "mean":
+            out[name] = block_mean(xp, x if x.dtype == field.resampled else x.astype(getattr(xp, field.resampled)),
+                                   factor)
+        elif field.rule == "heading":
+            out[name] = xp.concatenate([block_mean(xp, x[:, :2], factor),
+                                        block_heading(xp, x[:, 2], factor)[:, None]], axis=-1)
+        else:
+            out[name] = block_majority(xp, x, factor, *labels[name])
+    return {"inputs": reservoir_inputs(xp, out), **out}

@@ -39,6 +39,8 @@ import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 from rcnav.errors import RcnavError
 
+from .schema import FILL, SCHEMA
+
 MARKER = "rcnav_commit.json"
 CARRY = "rcnav_carry_{:06d}.npz"
 LOCK = "rcnav.lock"
@@ -53,20 +55,9 @@ def chunk_shape(rows: int, shape: tuple[int, ...]) -> tuple[int, ...]:
     trailing dimension (a world without obstacles) gets chunks of 1 (zarr >= 3.4 refuses 0)."""
     return (rows,) + tuple(max(1, n) for n in shape[1:])
 
-# name: (dtype at full rate, dtype resampled, dimension names after "time")
+# name: (dtype at full rate, dtype resampled, dimension names after "time"), from the schema
 ARRAYS: dict[str, tuple[str, str, tuple[str, ...]]] = {
-    "inputs": ("", "float32", ("input",)),
-    "distance": ("float32", "float32", ("ray",)),
-    "colour": ("float32", "float32", ("ray",)),
-    "contact": ("uint8", "float32", ("ray",)),
-    "steering": ("float32", "float32", ()),
-    "pose": ("float32", "float32", ("pose_component",)),
-    "location": ("int16", "int16", ()),
-    "event": ("int8", "int8", ()),
-    "obstacles": ("float32", "float32", ("obstacle", "obstacle_state")),
-    "targets": ("uint8", "float32", ("target",)),
-}
-FILL = {"location": -1}
+    name: (f.full, f.resampled, f.dims) for name, f in SCHEMA.items()}
 
 
 class StoreError(RcnavError, RuntimeError):

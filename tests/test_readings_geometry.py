@@ -11,6 +11,7 @@ from rcnav.mjcf import constants as C
 from rcnav.mjcf.spec import parse_world
 from rcnav.sim import readings
 from rcnav.sim.backend_c import RayCaster
+from rcnav.sim.step import ray_frame
 from rcnav.sim.params import host_params
 from rcnav.sim.world import make_world
 
@@ -51,7 +52,7 @@ def test_distance_and_colour_against_geometry(room, heading_deg):
     heading = math.radians(heading_deg)
     data.qpos[room.ids.qpos_adr] = (1.75, 1.75, heading)
     mujoco.mj_forward(room.model, data)
-    dist, geom = RayCaster(room).cast(data)
+    dist, geom = RayCaster(room).cast(data, *ray_frame(np, host_params(room.params), data.qpos[room.ids.qpos_adr]))
     p = host_params(room.params)
     r = readings.sense(np, p, dist, geom, np.zeros(17), np.zeros(17))
     for i, angle in enumerate(np.radians(C.RAY_ANGLES_DEG)):
@@ -75,7 +76,7 @@ def test_target_colour_and_distance(room):
     data = mujoco.MjData(room.model)
     data.qpos[room.ids.qpos_adr] = (1.75, 1.75, 0.0)    # facing the target at (2.75, 1.75)
     mujoco.mj_forward(room.model, data)
-    dist, geom = RayCaster(room).cast(data)
+    dist, geom = RayCaster(room).cast(data, *ray_frame(np, host_params(room.params), data.qpos[room.ids.qpos_adr]))
     r = readings.sense(np, host_params(room.params), dist, geom, np.zeros(17), np.zeros(17))
     front = C.N_RAYS // 2
     assert r.colour[front] == 1.0

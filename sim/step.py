@@ -1,0 +1,92 @@
+"""One control step, written once for both backends (array-API code: numpy or jax.numpy).
+
+The order of a step: the physics guard; a scheduled kidnapping; targets and obstacles
+move (``agent.world_step``); they are placed and the kinematics updated; the 17 rays are
+cast from the chassis centre; the touch sensors are read; readings, controller and labels
+(``agent.agent_step``); the base velocity and the wheel controls are set and the physics
+steps. What touches a simulator goes through a small adapter, :class:`Physics`: the C
+MuJoCo one (``backend_c.CPhysics``, an ``MjData`` changed in place) and the MJX one
+(``backend_mjx.MjxPhysics``, pure functions of an ``mjx.Data``, vmapped over a batch).
+
+One physics-guard policy for both: a state that is not finite or moves faster than
+``MAX_SPEED`` is put back to the start (physics and agent state) before it senses
+anything, so no NaN reaches a record, and the step is reported as a reset.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Protocol
+
+from . import agent as A
+from .controller import ControllerParams
+from .params import WorldParams
+
+MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
+
+
+class StepInputs(NamedTuple):
+    """What a step draws from outside its carry."""
+    distance_noise: Any     # (17,) standard normal
+    wander_noise: Any       # () standard normal
+    blink_uniform: Any      # (K,) uniform
+    switch_uniform: Any     # () uniform
+    kidnap: Any             # () int: move the robot to this location point first; -1 or None: stay
+    scripted_turn: Any = None   # () steering [deg] replacing the controller's (open loop)
+
+
+class Physics(Protocol):
+    """The simulator side of a step. ``data`` is the backend's physics state."""
+
+    def pose(self, data): ...                                  # (3,) x, y, heading
+    def velocity(self, data): ...                              # the generalised velocities
+    def position(self, data): ...                              # the generalised positions
+    def restart(self, data, state, healthy): ...               # (data, state) of the start where unhealthy
+    def move_to(self, data, xy, moved): ...                    # data with the robot at xy where moved
+    def place(self, data, target_mocap, obstacle_mocap): ...   # data with them placed, kinematics updated
+    def cast(self, data, origin, directions): ...              # (distance from the centre, geom id, -1: none)
+    def touch(self, data): ...                                 # (17,) touch sensor values
+    def advance(self, data, base_velocity, wheels): ...        # data after one physics step
+
+
+def healthy(xp, qpos, qvel):
+    """The guard's test: finite positions and every speed below ``MAX_SPEED`` (NaN fails)."""
+    return xp.all(xp.isfinite(qpos)) & xp.all(xp.abs(qvel) < MAX_SPEED)
+
+
+def ray_frame(xp, p: WorldParams, pose):
+    """Origin (3,) and unit directions (17, 3) of the rays of a robot at ``pose``: from the
+    chassis centre at sensor height, along each rangefinder site's axis (the one place
+    both backends and the renderer take them from)."""
+    direction = pose[2] + p.ray_angles
+    directions = xp.stack([xp.cos(direction), xp.sin(direction), xp.zeros_like(direction)], axis=-1)
+    origin = xp.stack([pose[0], pose[1], xp.asarray(p.radius, dtype=pose.dtype)])
+    return origin, directions
+
+
+def control_step(xp, sim: Physics, p: WorldParams, c: ControllerParams, points, data, state: A.AgentState,
+                 inputs: StepInputs):
+    """One control step of one robot.
+
+    Args:
+      points: (L, 2) location points (kidnapping targets).
+
+    Returns:
+      (data, state, record (``agent.StepRecord``), reset: whether the guard restarted it).
+    """
+    ok = healthy(xp, sim.position(data), sim.velocity(data))
+    data, state = sim.restart(data, state, ok)
+    if inputs.kidnap is not None and points.shape[0]:      # None: no kidnapping in this run (C)
+        moved = inputs.kidnap >= 0
+        pose = sim.pose(data)
+        xy = xp.where(moved, points[xp.maximum(inputs.kidnap, 0)], pose[:2])
+        data = sim.move_to(data, xy, moved)
+        state = state._replace(prev_xy=xp.where(moved, xy, state.prev_xy))
+    pose = sim.pose(data)
+    state, target_mocap, obstacle_mocap = A.world_step(xp, p, state, pose[:2], inputs.blink_uniform)
+    data = sim.place(data, target_mocap, obstacle_mocap)
+    dist, geom = sim.cast(data, *ray_frame(xp, p, pose))
+    state, qvel, wheels, record = A.agent_step(
+        xp, p, c, state, pose, dist, geom, sim.touch(data), inputs.distance_noise, inputs.wander_noise,
+        inputs.switch_uniform, obstacle_mocap, inputs.scripted_turn)
+    data = sim.advance(data, qvel, wheels)
+    return data, state, record, ~ok
