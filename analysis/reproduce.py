@@ -88,18 +88,39 @@ def generation_jobs(out: Path, scale: Scale, trajectories: int):
     return jobs
 
 
-def is_done(path: Path) -> bool:
+def is_done(path: Path, config=None) -> bool:
+    """Whether ``path`` holds a complete store that this code wrote for ``config`` (its config,
+    world and code fingerprint as now); a complete store of other code or another world is
+    regenerated, with a line saying so."""
+    import dataclasses as dc
+
+    from rcnav.mjcf import load_world
+    from rcnav.sim.generate import code_fingerprint
     from rcnav.sim.store import is_complete
-    return is_complete(path)
+
+    if not is_complete(path):
+        return False
+    if config is None:
+        return True
+    from rcnav.sim.dataset import open_dataset
+
+    attrs = open_dataset(path).attrs
+    now = {"config": config.to_dict(), "world": dc.asdict(load_world(config.world)), "code": code_fingerprint()}
+    stale = [k for k, v in now.items() if json.loads(json.dumps(v)) != attrs.get(k)]
+    if stale:
+        print(f"datasets: {path} was written with another {' and '.join(stale)}: generating it anew")
+    return not stale
 
 
 def _generate(job) -> tuple[str, float]:
     """Writes one dataset; returns its path and the seconds it took in its process."""
     from rcnav.sim.generate import generate
+    from rcnav.sim.store import is_complete
 
     config, path = job      # an incomplete store of an earlier run of this command is resumed
     start = time.perf_counter()
-    return str(generate(config, path, progress=False)), time.perf_counter() - start
+    stale = is_complete(path)          # complete yet not reusable (``is_done``): replaced
+    return str(generate(config, path, progress=False, overwrite=stale)), time.perf_counter() - start
 
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> list[tuple[str, float]]:
@@ -113,13 +134,17 @@ def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = Tr
     if default_backend(trajectories) == "mjx":   # many trajectories on a GPU: one MJX batch per world
         for e in EXPERIMENTS:
             steps = scale.steps(e)
-            if not all(is_done(dataset_path(out, e.world, steps, t)) for t in range(trajectories)):
+            config = RolloutConfig(world=e.world, steps=steps, seed=0, full_rate=False)
+            done = [is_done(dataset_path(out, e.world, steps, t), dataclasses.replace(config, seed=t))
+                    for t in range(trajectories)]
+            if not all(done):
                 start = time.perf_counter()
-                generate_batch(RolloutConfig(world=e.world, steps=steps, seed=0, full_rate=False),
-                               dataset_path(out, e.world, steps, 0).parent, trajectories, backend="mjx",
-                               progress=progress)
+                generate_batch(config, dataset_path(out, e.world, steps, 0).parent, trajectories, backend="mjx",
+                               progress=progress, overwrite=any(dataset_path(out, e.world, steps, t).exists()
+                                                                for t in range(trajectories)))
                 timings.append((f"{e.world} x{trajectories} (MJX batch)", time.perf_counter() - start))
-    jobs = [j for j in jobs if not is_done(j[1])]     # complete stores of an earlier run are reused
+    # complete stores of an earlier run of this code are reused; stale ones are made anew
+    jobs = [j for j in jobs if not is_done(j[1], j[0])]
     if not jobs:
         return timings
     workers = min(len(jobs), os.cpu_count() or 1)

@@ -1,10 +1,12 @@
-"""Time to generate the paper's datasets with the C backend on this machine (one core each).
+"""Time to generate the paper's datasets with the C backend on this machine (one process each),
+beside the bare MuJoCo rate of the same model.
 
-Prints one table: world, control steps, wall time (world build, rollout, resampling
-and writing the Zarr store with full-rate data), steps/s. The target of the
-foundation issue: the exp-5 dataset (maze64_moving, 360,000 steps) in at most 60 s.
+Prints one table: world, control steps, wall time (world build, rollout, resampling and
+writing the Zarr store with full-rate data), steps/s; the bare rate (``mj_step`` and one
+17-ray ``mj_multiRay`` cast per step on the same compiled model, nothing else, measured in
+the same run) and the ratio of the two, which issue 19 wants at >= 40 % on every world.
 
-    python bench/generate.py [--only exp5] [--out bench/results/generate.md]
+    python bench/generate.py [--only exp5] [--bare-steps 50000] [--out bench/results/generate.md]
 """
 
 from __future__ import annotations
@@ -28,9 +30,32 @@ EXPERIMENTS = {   # paper Table 1: world, time steps before resampling
 }
 
 
+def bare_rate(world_name: str, steps: int) -> float:
+    """Steps/s of mj_step plus one 17-ray cast per step, the robot driving straight."""
+    import mujoco
+    import numpy as np
+
+    from rcnav.mjcf import constants as C
+    from rcnav.sim.backend_c import RayCaster, reset
+    from rcnav.sim.world import make_world
+
+    world = make_world(world_name)
+    data = mujoco.MjData(world.model)
+    reset(world, data)
+    caster = RayCaster(world)
+    origin, directions = np.zeros(3), np.zeros((C.N_RAYS, 3))
+    directions[:, 0] = 1.0
+    start = time.perf_counter()
+    for _ in range(steps):
+        caster.cast(data, origin, directions)
+        mujoco.mj_step(world.model, data)
+    return steps / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--only", nargs="*", default=list(EXPERIMENTS))
+    parser.add_argument("--bare-steps", type=int, default=50_000)
     parser.add_argument("--out")
     args = parser.parse_args()
     # warm-up: imports and the JIT of the noise draws are paid once per process
@@ -44,12 +69,15 @@ def main() -> None:
             path = generate(RolloutConfig(world=world, steps=steps), Path(tmp) / "d.zarr", progress=False)
             seconds = time.perf_counter() - start
             size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-        rows.append((name, world, steps, seconds, steps / seconds, size / 2**20))
+        bare = bare_rate(world, args.bare_steps)
+        rows.append((name, world, steps, seconds, steps / seconds, size / 2**20, bare))
     lines = [f"C backend, one process, {platform.processor() or platform.machine()}, "
-             f"Python {platform.python_version()}", "",
-             "| experiment | world | steps | seconds | steps/s | store MiB |",
-             "|---|---|---:|---:|---:|---:|"]
-    lines += [f"| {n} | {w} | {s:,} | {t:.1f} | {r:,.0f} | {m:.1f} |" for n, w, s, t, r, m in rows]
+             f"Python {platform.python_version()}; bare: mj_step + one 17-ray mj_multiRay per step, "
+             f"{args.bare_steps:,} steps", "",
+             "| experiment | world | steps | seconds | steps/s | store MiB | bare MuJoCo steps/s | ratio |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    lines += [f"| {n} | {w} | {s:,} | {t:.1f} | {r:,.0f} | {m:.1f} | {b:,.0f} | {100 * r / b:.0f} % |"
+              for n, w, s, t, r, m, b in rows]
     emit(lines, args.out)
 
 

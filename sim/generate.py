@@ -38,10 +38,26 @@ def versions() -> dict[str, str]:
     return out
 
 
+@functools.cache
+def code_fingerprint() -> str:
+    """A digest of the code that makes a dataset (every module of ``rcnav.sim`` and
+    ``rcnav.mjcf``): stores record it, so that a store written by other code is never
+    resumed or reused as if this code had written it."""
+    import hashlib
+    from importlib import resources
+
+    digest = hashlib.sha256()
+    for package in ("rcnav.mjcf", "rcnav.sim"):
+        for item in sorted(resources.files(package).iterdir(), key=lambda f: f.name):
+            if item.name.endswith(".py"):
+                digest.update(f"{package}.{item.name}\0".encode() + item.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def store_attrs(world: SimWorld, config: RolloutConfig, backend: str) -> dict:
     spec = json.loads(json.dumps(dataclasses.asdict(world.spec)))
     return {"config": config.to_dict(), "world": spec, "seed": config.seed, "backend": backend,
-            "versions": versions(),
+            "versions": versions(), "code": code_fingerprint(),
             "n_locations": len(world.spec.location_points), "n_events": len(world.spec.events)}
 
 

@@ -102,3 +102,26 @@ def test_rerun_reuses_the_datasets_and_adds_videos(run, tmp_path):
         with np.load(out / "videos" / f"exp{e.id}_predictions.npz") as f:
             assert str(f["task"]) == e.task and len(f["predicted"]) == samples
     assert (out / "videos" / "kidnap.mp4").stat().st_size > 0
+
+
+def test_a_store_of_other_code_is_generated_anew(run, capsys):
+    """A complete dataset whose recorded code fingerprint differs is not reused."""
+    import zarr
+
+    from rcnav.analysis.reproduce import generate_all
+    from rcnav.sim.dataset import open_dataset
+    from rcnav.sim.generate import code_fingerprint
+
+    out, _ = run
+    e = EXPERIMENTS[0]
+    path = dataset_path(out, e.world, TINY.steps(e), 0)
+    want = np.asarray(open_dataset(path)["inputs"]).copy()
+    root = zarr.open_group(str(path), mode="r+")
+    root.attrs["rcnav"] = {**root.attrs["rcnav"], "code": "written-elsewhere"}
+    others = {p: p.stat().st_mtime_ns for p in (out / "data").glob("*/*.zarr/rcnav_commit.json") if p.parent != path}
+    generate_all(out, TINY, 1, progress=False)
+    assert "generating it anew" in capsys.readouterr().out
+    again = open_dataset(path)
+    assert again.attrs["code"] == code_fingerprint()
+    np.testing.assert_array_equal(again["inputs"], want)         # the same command, the same data
+    assert others == {p: p.stat().st_mtime_ns for p in others}   # the sound stores are kept
