@@ -49,8 +49,9 @@ class Physics(Protocol):
 
 
 def healthy(xp, qpos, qvel):
-    """The guard's test: finite positions and every speed below ``MAX_SPEED`` (NaN fails)."""
-    return xp.all(xp.isfinite(qpos)) & xp.all(xp.abs(qvel) < MAX_SPEED)
+    """The guard's test: finite positions (their sum is finite) and every speed below
+    ``MAX_SPEED`` (a NaN speed fails the comparison)."""
+    return xp.isfinite(xp.sum(qpos)) & (xp.max(xp.abs(qvel)) < MAX_SPEED)   # a NaN or inf spreads to both
 
 
 def ray_frame(xp, p: WorldParams, pose):
@@ -59,7 +60,7 @@ def ray_frame(xp, p: WorldParams, pose):
     both backends and the renderer take them from)."""
     direction = pose[2] + p.ray_angles
     directions = xp.stack([xp.cos(direction), xp.sin(direction), xp.zeros_like(direction)], axis=-1)
-    origin = xp.stack([pose[0], pose[1], xp.asarray(p.radius, dtype=pose.dtype)])
+    origin = xp.asarray([pose[0], pose[1], p.radius], dtype=pose.dtype)
     return origin, directions
 
 

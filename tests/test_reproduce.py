@@ -125,3 +125,17 @@ def test_a_store_of_other_code_is_generated_anew(run, capsys):
     assert again.attrs["code"] == code_fingerprint()
     np.testing.assert_array_equal(again["inputs"], want)         # the same command, the same data
     assert others == {p: p.stat().st_mtime_ns for p in others}   # the sound stores are kept
+
+
+def test_the_quick_scale_reads_as_the_full_one(tmp_path):
+    """QUICK_SCALE cuts the reservoirs, not the data: on one dataset (a reduced case: 600
+    samples, 100 neurons) the mean test error of its reservoirs is within 2 points of the
+    paper scale's."""
+    import rcnav
+    from rcnav.analysis.experiments import PAPER_SCALE, QUICK_SCALE
+
+    assert QUICK_SCALE.steps_factor == PAPER_SCALE.steps_factor and QUICK_SCALE.neurons == PAPER_SCALE.neurons
+    store = rcnav.generate("corridor", tmp_path / "c.zarr", steps=60_000)
+    errors = {s: rcnav.train(store, task="events", seeds=s, neurons=100).test_error.mean()
+              for s in (QUICK_SCALE.seeds, PAPER_SCALE.seeds)}
+    assert abs(errors[QUICK_SCALE.seeds] - errors[PAPER_SCALE.seeds]) <= 0.02, errors
