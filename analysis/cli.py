@@ -432,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.run(args)
     except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_,
-            RenderError, MjxVersionError) as exc:
+            RenderError, MjxVersionError, RcnavError) as exc:        # RcnavError: every other one of ours
         print(f"rcnav: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:       # the system refused something (a full disk, a permission)

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 
 from rcnav.kinds import Task
-from rcnav.sim.schema import input_columns
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +53,6 @@ class KidnapTest:
 
 
 ABLATION_EXPERIMENTS = (3, 4, 5)
-DISTANCE_INPUTS = input_columns("distance")   # the 17 distances of the 35 inputs (then colours, steering)
 
 PAPER_TARGETS = {"kidnap_median_steps": 7, "ablation_points": 0.02, "baseline_factor": 2.0}
 
@@ -75,7 +73,7 @@ PAPER_SCALE = Scale()
 # The paper's data lengths and reservoirs, 5 of them instead of 30, and one kidnapping trajectory
 # instead of 4: with fewer samples or neurons the errors move by tens of points (training samples
 # ~ weights), with fewer reservoirs only the sd does (5 and 30 agree within 0.2 points on every
-# experiment: bench/results/quick-vs-full-cpu2.md).
+# experiment with the selected readout, 0.6 with the paper's: bench/results/quick-vs-full-cpu2.md).
 QUICK_SCALE = Scale(seeds=5, kidnap=KidnapTest(trajectories=1))
 # the smallest run that exercises every step (6,000 control steps per dataset, 2 reservoirs of
 # 20 neurons): to see the pipeline work in about a minute, not to read its numbers

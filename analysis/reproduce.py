@@ -23,8 +23,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .experiments import (ABLATION_EXPERIMENTS, DISTANCE_INPUTS, EXPERIMENTS, PAPER_SCALE, Experiment,
-                          Scale)
+from .experiments import ABLATION_EXPERIMENTS, EXPERIMENTS, PAPER_SCALE, Experiment, Scale
 
 PAPER_RADIUS, BASELINE_RADIUS = 0.95, 0.0
 VIDEO_FRAMES = 600          # per video: 20 s at 30 frames/s, a frame per resampled step
@@ -88,39 +87,45 @@ def generation_jobs(out: Path, scale: Scale, trajectories: int):
     return jobs
 
 
-def is_done(path: Path, config=None) -> bool:
-    """Whether ``path`` holds a complete store that this code wrote for ``config`` (its config,
-    world and code fingerprint as now); a complete store of other code or another world is
-    regenerated, with a line saying so."""
+def stale(path: Path, config, say: bool = True) -> bool:
+    """Whether ``path`` holds a store (complete or not) written for another config or world or
+    by other code (``sim.generate.code_fingerprint``): it is generated anew, with a line saying
+    so. Reads the store's attrs only."""
     import dataclasses as dc
+
+    import zarr
 
     from rcnav.mjcf import load_world
     from rcnav.sim.generate import code_fingerprint
+
+    if not path.exists():
+        return False
+    try:
+        attrs = dict(zarr.open_group(zarr.storage.LocalStore(path, read_only=True), mode="r").attrs)["rcnav"]
+    except Exception:          # not a readable store: the writer decides (it names the fault)
+        return False
+    now = {"config": config.to_dict(), "world": dc.asdict(load_world(config.world)), "code": code_fingerprint()}
+    changed = [k for k, v in now.items() if json.loads(json.dumps(v)) != attrs.get(k)]
+    if changed and say:
+        print(f"datasets: {path} was written with another {' and '.join(changed)}: generating it anew")
+    return bool(changed)
+
+
+def is_done(path: Path, config) -> bool:
+    """Whether ``path`` holds a complete store of ``config`` written by this code (reused)."""
     from rcnav.sim.store import is_complete
 
-    if not is_complete(path):
-        return False
-    if config is None:
-        return True
-    from rcnav.sim.dataset import open_dataset
-
-    attrs = open_dataset(path).attrs
-    now = {"config": config.to_dict(), "world": dc.asdict(load_world(config.world)), "code": code_fingerprint()}
-    stale = [k for k, v in now.items() if json.loads(json.dumps(v)) != attrs.get(k)]
-    if stale:
-        print(f"datasets: {path} was written with another {' and '.join(stale)}: generating it anew")
-    return not stale
+    return is_complete(path) and not stale(path, config)
 
 
 def _generate(job) -> tuple[str, float]:
     """Writes one dataset; returns its path and the seconds it took in its process."""
     from rcnav.sim.generate import generate
-    from rcnav.sim.store import is_complete
 
     config, path = job      # an incomplete store of an earlier run of this command is resumed
     start = time.perf_counter()
-    stale = is_complete(path)          # complete yet not reusable (``is_done``): replaced
-    return str(generate(config, path, progress=False, overwrite=stale)), time.perf_counter() - start
+    return (str(generate(config, path, progress=False, overwrite=stale(path, config, say=False))),
+            time.perf_counter() - start)
 
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> list[tuple[str, float]]:
@@ -135,13 +140,12 @@ def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = Tr
         for e in EXPERIMENTS:
             steps = scale.steps(e)
             config = RolloutConfig(world=e.world, steps=steps, seed=0, full_rate=False)
-            done = [is_done(dataset_path(out, e.world, steps, t), dataclasses.replace(config, seed=t))
-                    for t in range(trajectories)]
-            if not all(done):
-                start = time.perf_counter()
-                generate_batch(config, dataset_path(out, e.world, steps, 0).parent, trajectories, backend="mjx",
-                               progress=progress, overwrite=any(dataset_path(out, e.world, steps, t).exists()
-                                                                for t in range(trajectories)))
+            configs = [dataclasses.replace(config, seed=t) for t in range(trajectories)]
+            paths = [dataset_path(out, e.world, steps, t) for t in range(trajectories)]
+            if not all(is_done(p, c) for p, c in zip(paths, configs)):
+                start = time.perf_counter()       # a batch of this code resumes; one of other code is replaced
+                generate_batch(config, paths[0].parent, trajectories, backend="mjx", progress=progress,
+                               overwrite=any(stale(p, c) for p, c in zip(paths, configs)))
                 timings.append((f"{e.world} x{trajectories} (MJX batch)", time.perf_counter() - start))
     # complete stores of an earlier run of this code are reused; stale ones are made anew
     jobs = [j for j in jobs if not is_done(j[1], j[0])]
@@ -283,12 +287,14 @@ def run_ablation(out: Path, scale: Scale, seeds: int, arch, full: dict[int, np.n
     """Distance-only inputs (17 instead of 35) on exp. 3-5, trajectory 0, beside ``full``:
     the test errors (per seed) of all 35 inputs that ``run_experiment`` measured (the
     selected readout)."""
+    from rcnav.sim.schema import input_columns
+
     rows = []
     for e in EXPERIMENTS:
         if e.id not in ABLATION_EXPERIMENTS:
             continue
         data, result = _train(dataset_path(out, e.world, scale.steps(e), 0), e, seeds, arch, key,
-                              columns=DISTANCE_INPUTS, radii=(PAPER_RADIUS,))    # no baseline: not reported
+                              columns=input_columns("distance"), radii=(PAPER_RADIUS,))   # no baseline: unreported
         err = _pooled(result.confusion, False)["error"][0, :, 1]
         rows.append({"experiment": e.id, "all 35 inputs": (float(full[e.id].mean()), float(full[e.id].std())),
                      "17 distances": (float(err.mean()), float(err.std()))})

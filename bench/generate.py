@@ -3,8 +3,9 @@ beside the bare MuJoCo rate of the same model.
 
 Prints one table: world, control steps, wall time (world build, rollout, resampling and
 writing the Zarr store with full-rate data), steps/s; the bare rate (``mj_step`` and one
-17-ray ``mj_multiRay`` cast per step on the same compiled model, nothing else, measured in
-the same run) and the ratio of the two, which issue 19 wants at >= 40 % on every world.
+17-ray ``mj_multiRay`` cast per step from the robot's pose on the same compiled model, the
+robot driven straight ahead, nothing else; measured in the same run) and the ratio of the
+two, which issue 19 wants at >= 40 % on every world.
 
     python bench/generate.py [--only exp5] [--bare-steps 50000] [--out bench/results/generate.md]
 """
@@ -31,7 +32,8 @@ EXPERIMENTS = {   # paper Table 1: world, time steps before resampling
 
 
 def bare_rate(world_name: str, steps: int) -> float:
-    """Steps/s of mj_step plus one 17-ray cast per step, the robot driving straight."""
+    """Steps/s of mj_step plus one 17-ray cast per step from the robot's pose, the robot driven
+    straight ahead at its speed (into the walls and along them, contacts included)."""
     import mujoco
     import numpy as np
 
@@ -40,15 +42,20 @@ def bare_rate(world_name: str, steps: int) -> float:
     from rcnav.sim.world import make_world
 
     world = make_world(world_name)
-    data = mujoco.MjData(world.model)
+    model, ids, speed = world.model, world.ids, world.spec.robot.speed
+    data = mujoco.MjData(model)
     reset(world, data)
     caster = RayCaster(world)
-    origin, directions = np.zeros(3), np.zeros((C.N_RAYS, 3))
-    directions[:, 0] = 1.0
+    angles = np.radians(C.RAY_ANGLES_DEG)
+    origin, directions = np.array([0.0, 0.0, world.spec.robot.radius]), np.zeros((C.N_RAYS, 3))
     start = time.perf_counter()
     for _ in range(steps):
+        x, y, heading = data.qpos[ids.qpos_adr]
+        origin[0], origin[1] = x, y
+        directions[:, 0], directions[:, 1] = np.cos(heading + angles), np.sin(heading + angles)
         caster.cast(data, origin, directions)
-        mujoco.mj_step(world.model, data)
+        data.qvel[ids.dof_adr] = (speed * np.cos(heading), speed * np.sin(heading), 0.0)
+        mujoco.mj_step(model, data)
     return steps / (time.perf_counter() - start)
 
 
@@ -72,7 +79,7 @@ def main() -> None:
         bare = bare_rate(world, args.bare_steps)
         rows.append((name, world, steps, seconds, steps / seconds, size / 2**20, bare))
     lines = [f"C backend, one process, {platform.processor() or platform.machine()}, "
-             f"Python {platform.python_version()}; bare: mj_step + one 17-ray mj_multiRay per step, "
+             f"Python {platform.python_version()}; bare: mj_step + one 17-ray mj_multiRay per step (driving straight), "
              f"{args.bare_steps:,} steps", "",
              "| experiment | world | steps | seconds | steps/s | store MiB | bare MuJoCo steps/s | ratio |",
              "|---|---|---:|---:|---:|---:|---:|---:|"]

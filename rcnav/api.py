@@ -76,7 +76,8 @@ def rollout(world="maze64", steps: int = 36_000, seed: int = 0, *, batch: int | 
             full = None if full is None else {k: v[0] for k, v in full.items()}
         return Rollout(resampled, full)
     if backend != "c":
-        raise ValueError(f"backend = {backend!r}: must be 'c' or 'mjx'")
+        from rcnav.sim.config import ConfigError
+        raise ConfigError(f"backend = {backend!r}: must be 'c' or 'mjx'")
     from rcnav.sim.backend_c import rollout_c
 
     runs = []
@@ -94,13 +95,16 @@ def generate(world, out, steps: int = 180_000, seed: int = 0, *, batch: int | No
              backend: BackendChoice = "auto", overwrite: bool = False, progress: bool = False,
              **config):
     """Writes a rollout to the Zarr store ``out`` (the path returned), as ``rcnav generate``;
-    with ``batch``, that many stores into the folder ``out`` (their paths returned)."""
+    with ``batch`` (or ``backend="mjx"``), that many stores (seeds ``seed ..``) into the folder
+    ``out``, their paths returned. Full-rate data is kept for one rollout, not in a batch,
+    as on the command line (``full_rate=`` decides)."""
     from rcnav.sim.generate import generate as one, generate_batch
 
     if not isinstance(world, (str, Path)):
-        raise TypeError("generate: world must be a shipped world's name or a world file's path (the store "
-                        "records it, so that `rcnav check` and resumes can rebuild the world)")
-    cfg = _config(world, steps, seed, config.pop("full_rate", True), config)
+        from rcnav.sim.config import ConfigError
+        raise ConfigError("generate: world must be a shipped world's name or a world file's path (the store "
+                          "records it, so that `rcnav check` and resumes can rebuild the world)")
+    cfg = _config(world, steps, seed, config.pop("full_rate", batch is None), config)
     if batch is None and backend in ("c", "auto"):
         return one(cfg, out, overwrite=overwrite, progress=progress)
     return generate_batch(cfg, out, batch or 1, backend=backend, overwrite=overwrite, progress=progress)

@@ -24,6 +24,8 @@ from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
 MAX_BATCH = 1_000_000      # stores of one batch (one folder)
+# modules of rcnav.sim that do not change what a rollout writes (left out of code_fingerprint)
+NOT_DATA_CODE = ("check.py", "dataset.py", "processes.py", "determinism.py", "exploration.py", "mjx_import.py")
 VERSIONED = ("rcnav", "mujoco", "mujoco-mjx", "jax", "numpy", "zarr", "dm-control")
 
 
@@ -40,16 +42,17 @@ def versions() -> dict[str, str]:
 
 @functools.cache
 def code_fingerprint() -> str:
-    """A digest of the code that makes a dataset (every module of ``rcnav.sim`` and
-    ``rcnav.mjcf``): stores record it, so that a store written by other code is never
-    resumed or reused as if this code had written it."""
+    """A digest of the code that makes a dataset (the modules of ``rcnav.mjcf`` and
+    ``rcnav.sim`` but those that only read, check or schedule stores): stores record it, so
+    that a store written by other code is never resumed or reused as if this code had
+    written it."""
     import hashlib
     from importlib import resources
 
     digest = hashlib.sha256()
     for package in ("rcnav.mjcf", "rcnav.sim"):
         for item in sorted(resources.files(package).iterdir(), key=lambda f: f.name):
-            if item.name.endswith(".py"):
+            if item.name.endswith(".py") and item.name not in NOT_DATA_CODE:
                 digest.update(f"{package}.{item.name}\0".encode() + item.read_bytes())
     return digest.hexdigest()[:16]
 

@@ -2,7 +2,8 @@
 
 Layout of a store ``NAME.zarr``::
 
-    zarr.json                 root group; attrs["rcnav"] = config, world, seed, backend, versions
+    zarr.json                 root group; attrs["rcnav"] = config, world, seed, backend, versions,
+                              the code fingerprint (``generate.code_fingerprint``)
                               and, once finished, the exploration figures (sim.exploration)
     resampled/<array>         one sample per ``resample_factor`` control steps
     full/<array>              every control step (optional)
@@ -19,7 +20,8 @@ finds the lock taken and refuses.
 
 Resuming: with each commit the writer saves the rollout's carry (physics state,
 keys, controller and obstacle state) next to the marker. Opening an incomplete store
-with the same metadata (the same command) resumes it from the last committed chunk;
+with the same metadata (the same command, world and code fingerprint) resumes it from the last
+committed chunk;
 the carry files are removed when the store is finished, so a resumed store ends
 byte-identical to an uninterrupted one.
 """

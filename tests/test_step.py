@@ -1,5 +1,7 @@
 """The one control step (sim.step): the C backend's rollouts through it equal the step loop it
-replaced, bit for bit; the physics guard restarts a broken state in both backends alike."""
+replaced, bit for bit (the rays are horizontal, so the origin's height, now the float32-rounded
+robot radius, changes no reading); the C physics guard restarts a broken state (the MJX guard,
+the same policy: tests/test_faults.py)."""
 
 from __future__ import annotations
 
