@@ -24,7 +24,7 @@ from .config import RolloutConfig
 from .noise import block_noise, rollout_key
 from .params import host_params
 from .resample import resample_records
-from .step import StepInputs, control_step, healthy
+from .step import Physics, StepInputs, control_step, healthy
 from .store import ARRAYS
 from .world import SimWorld
 
@@ -87,7 +87,7 @@ def reset(world: SimWorld, data: mujoco.MjData) -> None:
     mujoco.mj_forward(world.model, data)
 
 
-class CPhysics:
+class CPhysics(Physics):
     """The C MuJoCo side of ``step.control_step``: one ``MjData``, changed in place and passed
     through; decisions that MJX takes with ``where`` are Python branches here."""
 
@@ -95,20 +95,12 @@ class CPhysics:
         self.world, self.model, self.ids, self.p = world, world.model, world.ids, p
         self.rays = RayCaster(world)
 
-    def pose(self, data):
-        return data.qpos[self.ids.qpos_adr]
-
-    def position(self, data):
-        return data.qpos
-
-    def velocity(self, data):
-        return data.qvel
-
     def restart(self, data, state, ok):
         if not ok:
             reset(self.world, data)
             if not healthy(np, data.qpos, data.qvel):
-                raise PhysicsError(f"world {self.world.spec.name!r}: the physics state is not finite at the start pose")
+                raise PhysicsError(f"world {self.world.spec.name!r}: the physics state is not finite "
+                                   "at the start pose")
             state = A.initial_state(np, self.p, data.qpos[self.ids.qpos_adr[:2]])
         return data, state
 
@@ -128,9 +120,6 @@ class CPhysics:
 
     def cast(self, data, origin, directions):
         return self.rays.cast(data, origin, directions)
-
-    def touch(self, data):
-        return data.sensordata[self.ids.touch_adr]
 
     def advance(self, data, base_velocity, wheels):
         data.qvel[self.ids.dof_adr] = base_velocity

@@ -32,7 +32,7 @@ from .mjx_import import load_mjx
 from .noise import block_noise, rollout_key
 from .rays_mjx import RayCandidates, cast, world_regions
 from .resample import resample_records
-from .step import StepInputs, control_step
+from .step import Physics, StepInputs, control_step
 from .world import SimWorld
 
 
@@ -73,21 +73,12 @@ class BatchChunk(NamedTuple):
     carry: list           # per element: the carry after this chunk, as named host arrays
 
 
-class MjxPhysics:
+class MjxPhysics(Physics):
     """The MJX side of ``step.control_step``: pure functions of an ``mjx.Data``; the model and
     the start state are the chunk program's (traced) arguments."""
 
     def __init__(self, mjx, ids, m, start, ray_pass):
         self.mjx, self.ids, self.m, self.start, self.ray_pass = mjx, ids, m, start, ray_pass
-
-    def pose(self, data):
-        return data.qpos[self.ids.qpos_adr]
-
-    def position(self, data):
-        return data.qpos
-
-    def velocity(self, data):
-        return data.qvel
 
     def restart(self, data, state, ok):
         return jax.tree.map(lambda now, fresh: jnp.where(ok, now, fresh), (data, state), self.start)
@@ -105,9 +96,6 @@ class MjxPhysics:
 
     def cast(self, data, origin, directions):
         return self.ray_pass(self.m, data, origin, directions)
-
-    def touch(self, data):
-        return data.sensordata[self.ids.touch_adr]
 
     def advance(self, data, base_velocity, wheels):
         data = data.replace(qvel=put(data.qvel, self.ids.dof_adr, base_velocity),

@@ -15,7 +15,7 @@ anything, so no NaN reaches a record, and the step is reported as a reset.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple
 
 from . import agent as A
 from .controller import ControllerParams
@@ -34,18 +34,39 @@ class StepInputs(NamedTuple):
     scripted_turn: Any = None   # () steering [deg] replacing the controller's (open loop)
 
 
-class Physics(Protocol):
-    """The simulator side of a step. ``data`` is the backend's physics state."""
+class Physics:
+    """The simulator side of a step. ``data`` is the backend's physics state (``MjData`` or
+    ``mjx.Data``: the reads are the same for both); a backend implements the rest."""
 
-    def pose(self, data): ...                                  # (3,) x, y, heading
-    def velocity(self, data): ...                              # the generalised velocities
-    def position(self, data): ...                              # the generalised positions
-    def restart(self, data, state, healthy): ...               # (data, state) of the start where unhealthy
-    def move_to(self, data, xy, moved): ...                    # data with the robot at xy where moved
-    def place(self, data, target_mocap, obstacle_mocap): ...   # data with them placed, kinematics updated
-    def cast(self, data, origin, directions): ...              # (distance from the centre, geom id, -1: none)
-    def touch(self, data): ...                                 # (17,) touch sensor values
-    def advance(self, data, base_velocity, wheels): ...        # data after one physics step
+    ids: Any                                                   # mjcf.ModelIds of the robot
+
+    def pose(self, data):                                      # (3,) x, y, heading
+        return data.qpos[self.ids.qpos_adr]
+
+    def position(self, data):                                  # the generalised positions
+        return data.qpos
+
+    def velocity(self, data):                                  # the generalised velocities
+        return data.qvel
+
+    def touch(self, data):                                     # (17,) touch sensor values
+        return data.sensordata[self.ids.touch_adr]
+
+    # what each backend implements
+    def restart(self, data, state, ok):                        # (data, state) of the start where not ok
+        raise NotImplementedError
+
+    def move_to(self, data, xy, moved):                        # data with the robot at xy where moved
+        raise NotImplementedError
+
+    def place(self, data, target_mocap, obstacle_mocap):       # data with them placed, kinematics updated
+        raise NotImplementedError
+
+    def cast(self, data, origin, directions):                  # (distance from the origin, geom id; -1: none)
+        raise NotImplementedError
+
+    def advance(self, data, base_velocity, wheels):            # data after one physics step
+        raise NotImplementedError
 
 
 def healthy(xp, qpos, qvel):
