@@ -421,18 +421,9 @@ def main(argv: list[str] | None = None) -> int:
         except RenderError as exc:
             print(f"rcnav: error: {exc}", file=sys.stderr)
             return 2
-    from rcnav.mjcf.spec import SpecError
-    from rcnav.sim.backend_c import PhysicsError
-    from rcnav.sim.config import ConfigError
-    from rcnav.sim.mjx_import import MjxVersionError
-    from rcnav.sim.store import StoreError
-    from rcnav.analysis.import_data import ImportError_
-    from rcnav.analysis.train import TrainError
-
     try:
         return args.run(args)
-    except (UserError, SpecError, ConfigError, StoreError, PhysicsError, TrainError, ImportError_,
-            RenderError, MjxVersionError, RcnavError) as exc:        # RcnavError: every other one of ours
+    except RcnavError as exc:    # every error of ours: bad input or a failed run, named in one line
         print(f"rcnav: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:       # the system refused something (a full disk, a permission)
