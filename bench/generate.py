@@ -5,9 +5,12 @@ Prints one table: world, control steps, wall time (world build, rollout, resampl
 writing the Zarr store with full-rate data), steps/s; the bare rate (``mj_step`` and one
 17-ray ``mj_multiRay`` cast per step from the robot's pose on the same compiled model, the
 robot driven straight ahead, nothing else; measured in the same run) and the ratio of the
-two, which issue 19 wants at >= 40 % on every world.
+two, which issue 19 wants at >= 40 % on every world; and the rate of a batch of seeds
+stepped in lockstep in the same single process (``backend_c.rollout_c_batch``, in memory:
+control steps of all its rollouts per second), what ``rcnav generate --batch N --backend c``
+runs in each of its processes, with its ratio to the bare rate.
 
-    python bench/generate.py [--only exp5] [--bare-steps 50000] [--out bench/results/generate.md]
+    python bench/generate.py [--only exp5] [--bare-steps 50000] [--lockstep 16] [--out bench/results/generate.md]
 """
 
 from __future__ import annotations
@@ -59,10 +62,25 @@ def bare_rate(world_name: str, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def lockstep_rate(world_name: str, batch: int, steps: int) -> float:
+    """Control steps/s of ``batch`` rollouts of ``steps`` steps in lockstep in this process."""
+    from rcnav.sim.backend_c import rollout_c_batch
+    from rcnav.sim.world import make_world
+
+    world = make_world(world_name)
+    config = RolloutConfig(world=world_name, steps=steps, chunk_steps=steps)
+    start = time.perf_counter()
+    for _ in rollout_c_batch(world, config, batch):
+        pass
+    return batch * steps / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--only", nargs="*", default=list(EXPERIMENTS))
     parser.add_argument("--bare-steps", type=int, default=50_000)
+    parser.add_argument("--lockstep", type=int, default=16, help="seeds stepped together in one process")
+    parser.add_argument("--lockstep-steps", type=int, default=10_000)
     parser.add_argument("--out")
     args = parser.parse_args()
     # warm-up: imports and the JIT of the noise draws are paid once per process
@@ -77,14 +95,18 @@ def main() -> None:
             seconds = time.perf_counter() - start
             size = sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
         bare = bare_rate(world, args.bare_steps)
-        rows.append((name, world, steps, seconds, steps / seconds, size / 2**20, bare))
+        lockstep = lockstep_rate(world, args.lockstep, args.lockstep_steps)
+        rows.append((name, world, steps, seconds, steps / seconds, size / 2**20, bare, lockstep))
     lines = [f"C backend, one process, {platform.processor() or platform.machine()}, "
              f"Python {platform.python_version()}; bare: mj_step + one 17-ray mj_multiRay per step (driving straight), "
-             f"{args.bare_steps:,} steps", "",
-             "| experiment | world | steps | seconds | steps/s | store MiB | bare MuJoCo steps/s | ratio |",
-             "|---|---|---:|---:|---:|---:|---:|---:|"]
-    lines += [f"| {n} | {w} | {s:,} | {t:.1f} | {r:,.0f} | {m:.1f} | {b:,.0f} | {100 * r / b:.0f} % |"
-              for n, w, s, t, r, m, b in rows]
+             f"{args.bare_steps:,} steps; lockstep: {args.lockstep} seeds x {args.lockstep_steps:,} steps in one "
+             "process, in memory", "",
+             "| experiment | world | steps | seconds | steps/s | store MiB | bare MuJoCo steps/s | ratio "
+             f"| lockstep x{args.lockstep} steps/s | ratio |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += [f"| {n} | {w} | {s:,} | {t:.1f} | {r:,.0f} | {m:.1f} | {b:,.0f} | {100 * r / b:.0f} % "
+              f"| {k:,.0f} | {100 * k / b:.0f} % |"
+              for n, w, s, t, r, m, b, k in rows]
     emit(lines, args.out)
 
 

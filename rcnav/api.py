@@ -7,7 +7,6 @@ drift apart. Heavy imports (MuJoCo, JAX) happen on first use.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Literal, NamedTuple
 
@@ -55,7 +54,7 @@ def rollout(world="maze64", steps: int = 36_000, seed: int = 0, *, batch: int | 
     """Rolls the robot out in ``world`` for ``steps`` control steps, in memory (no store).
 
     ``batch``: that many rollouts, seeds ``seed .. seed + batch - 1``, stacked on a leading
-    axis (``backend="mjx"`` runs them as one vmapped program, ``"c"`` one after another);
+    axis (``backend="mjx"`` runs them as one vmapped program, ``"c"`` in lockstep in this process);
     the same seed gives the same readings as ``rcnav generate`` writes. Other keywords are
     ``RolloutConfig`` fields (``noise``, ``kidnap``, ``resample_factor``, ``controller``, ...).
     """
@@ -66,29 +65,19 @@ def rollout(world="maze64", steps: int = 36_000, seed: int = 0, *, batch: int | 
     sim_world = make_world(spec, cfg.resample_factor)
     cfg.validate(len(spec.location_points))
     if backend == "mjx":
-        from rcnav.sim.backend_mjx import rollout_mjx
-
-        chunks = list(rollout_mjx(sim_world, cfg, batch or 1))
-        resampled = _concat([c.resampled for c in chunks], axis=1)
-        full = _concat([c.full for c in chunks], axis=1) if full_rate else None
-        if batch is None:
-            resampled = {k: v[0] for k, v in resampled.items()}
-            full = None if full is None else {k: v[0] for k, v in full.items()}
-        return Rollout(resampled, full)
-    if backend != "c":
+        from rcnav.sim.backend_mjx import rollout_mjx as run
+    elif backend == "c":
+        from rcnav.sim.backend_c import rollout_c_batch as run
+    else:
         from rcnav.sim.config import ConfigError
         raise ConfigError(f"backend = {backend!r}: must be 'c' or 'mjx'")
-    from rcnav.sim.backend_c import rollout_c
-
-    runs = []
-    for s in range(seed, seed + (batch or 1)):
-        chunks = list(rollout_c(sim_world, dataclasses.replace(cfg, seed=s)))
-        runs.append(Rollout(_concat([c.resampled for c in chunks], 0),
-                            _concat([c.full for c in chunks], 0) if full_rate else None))
+    chunks = list(run(sim_world, cfg, batch or 1))
+    resampled = _concat([c.resampled for c in chunks], axis=1)
+    full = _concat([c.full for c in chunks], axis=1) if full_rate else None
     if batch is None:
-        return runs[0]
-    stack = lambda ds: {k: np.stack([d[k] for d in ds]) for k in ds[0]}   # noqa: E731
-    return Rollout(stack([r.resampled for r in runs]), stack([r.full for r in runs]) if full_rate else None)
+        resampled = {k: v[0] for k, v in resampled.items()}
+        full = None if full is None else {k: v[0] for k, v in full.items()}
+    return Rollout(resampled, full)
 
 
 def generate(world, out, steps: int = 180_000, seed: int = 0, *, batch: int | None = None,

@@ -3,6 +3,10 @@
 A backend calls :func:`world_step` (targets, obstacles) with the pose at step t, sets
 the mocap bodies it returns, casts the rays, then calls :func:`agent_step` (readings,
 controller, labels), sets the base velocity it returns and steps the physics.
+
+Every function takes any leading batch axes (the same on the pose, the draws and each
+field of the state; the world parameters have none): the MJX backend vmaps one robot, the C
+backend steps a batch of rollouts in lockstep (``backend_c.rollout_c_batch``).
 """
 
 from __future__ import annotations
@@ -38,12 +42,16 @@ StepRecord = NamedTuple("StepRecord", [(name, object) for name in RECORDED])
 
 
 def initial_state(xp, p: WorldParams, xy) -> AgentState:
+    """The start state of robots at ``xy`` (..., 2)."""
     n_t, n_k = p.target_xy.shape[0], p.obstacle_p0.shape[0]
+    xy = xp.asarray(xy, xp.float32)
+    batch = xy.shape[:-1]
+    explorer = {k: xp.broadcast_to(v, batch) for k, v in controller.initial_explorer(xp)._asdict().items()}
     return AgentState(
-        **controller.initial_explorer(xp)._asdict(), event_id=xp.zeros((), xp.int32),
-        event_timer=xp.zeros((), xp.int32), target_timer=xp.zeros((n_t,), xp.int32),
-        obstacle_s=xp.zeros((n_k,), xp.float32), obstacle_dir=xp.ones((n_k,), xp.float32),
-        obstacle_visible=xp.ones((n_k,), bool), prev_xy=xp.asarray(xy, xp.float32))
+        **explorer, event_id=xp.zeros(batch, xp.int32),
+        event_timer=xp.zeros(batch, xp.int32), target_timer=xp.zeros(batch + (n_t,), xp.int32),
+        obstacle_s=xp.zeros(batch + (n_k,), xp.float32), obstacle_dir=xp.ones(batch + (n_k,), xp.float32),
+        obstacle_visible=xp.ones(batch + (n_k,), bool), prev_xy=xy)
 
 
 def world_step(xp, p: WorldParams, a: AgentState, xy, blink_uniform):
@@ -71,7 +79,7 @@ def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState
     Returns:
       (state, base_velocity (3,), wheel_speeds (2,), record).
     """
-    xy, heading = pose[:2], pose[2]
+    xy, heading = pose[..., :2], pose[..., 2]
     r = readings.sense(xp, p, ray_dist, ray_geom, touch, distance_noise)
     explorer = controller.ExplorerState(*(getattr(a, f) for f in controller.ExplorerState._fields))
     turn, explorer = controller.steer(xp, p, c, r.distance, r.hit_class, explorer, wander_noise, switch_uniform)
@@ -84,8 +92,7 @@ def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState
         distance=r.distance, colour=r.colour, contact=r.contact,
         steering=readings.steering_input(xp, p, turn), pose=pose,
         location=labels.location_label(xp, p, xy), event=event,
-        obstacles=xp.concatenate([obstacle_mocap[:, :2], a.obstacle_visible[:, None]],
-                                 axis=-1),
+        obstacles=xp.concatenate([obstacle_mocap[..., :2], a.obstacle_visible[..., None]], axis=-1),
         targets=(a.target_timer == 0).astype(xp.uint8))
     a = a._replace(**explorer._asdict(), event_id=event_id, event_timer=event_timer, prev_xy=xy)
     return a, qvel, wheels, record

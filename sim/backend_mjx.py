@@ -19,14 +19,14 @@ host with it, for resuming.
 from __future__ import annotations
 
 from functools import partial
-from typing import Iterator, NamedTuple
+from typing import Iterator
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import agent as A
-from .carry import CARRY_FIELDS, from_carry, to_carry
+from .carry import CARRY_FIELDS, BatchChunk, from_carry, to_carry
 from .config import RolloutConfig
 from .mjx_import import load_mjx
 from .noise import block_noise, rollout_key
@@ -63,14 +63,6 @@ def batch_sharding(batch: int):
         return None
     mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
-
-
-class BatchChunk(NamedTuple):
-    index: int
-    full: dict | None     # (B, T, ...) host arrays, when full-rate data is kept
-    resampled: dict       # (B, T / factor, ...) host arrays
-    resets: np.ndarray    # (B, T) bool: the physics guard reset the element at that step
-    carry: list           # per element: the carry after this chunk, as named host arrays
 
 
 class MjxPhysics(Physics):

@@ -1,5 +1,5 @@
 """The carry of a rollout after a chunk, one format for both backends: what a resumed run
-needs to continue bit-identically.
+needs to continue bit-identically; and the chunk a batch rollout of either backend yields.
 
 Named host arrays: ``data_<field>`` for the physics state fields a step reads
 (``CARRY_FIELDS`` of ``MjData`` / ``mjx.Data``; the controls are set anew every step) and
@@ -9,6 +9,8 @@ and the block index.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from rcnav.errors import RcnavError
@@ -16,6 +18,15 @@ from rcnav.errors import RcnavError
 from . import agent as A
 
 CARRY_FIELDS = ("qpos", "qvel", "act", "mocap_pos", "mocap_quat", "qacc_warmstart", "sensordata", "time")
+
+
+class BatchChunk(NamedTuple):
+    """One chunk of a batch of rollouts (``backend_mjx.rollout_mjx``, ``backend_c.rollout_c_batch``)."""
+    index: int
+    full: dict | None     # (B, T, ...) host arrays, when full-rate data is kept
+    resampled: dict       # (B, T / factor, ...) host arrays
+    resets: np.ndarray    # (B, T) bool: the physics guard reset the element at that step
+    carry: list           # per element: the carry after this chunk, as named host arrays
 
 
 class CarryError(RcnavError, ValueError):

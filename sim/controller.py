@@ -82,10 +82,10 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
           wander_noise, switch_uniform):
     """One control decision.
 
-    Args:
-      distance: (17,) normalised distance readings. hit_class: (17,) classes seen.
-      s: the explorer's state.
-      wander_noise: () standard normal draw. switch_uniform: () uniform [0, 1) draw.
+    Args (any leading batch axes ``...``, the same on every argument):
+      distance: (..., 17) normalised distance readings. hit_class: (..., 17) classes seen.
+      s: the explorer's state, each field (...).
+      wander_noise: (...) standard normal draws. switch_uniform: (...) uniform [0, 1) draws.
 
     Returns:
       (turn_deg, state): the steering adjustment and the new state.
@@ -95,18 +95,19 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     wall = hit_class == CLASS_WALL
     repulsive = wall | (hit_class == CLASS_OBSTACLE)
     push = repulsive * xp.maximum(1.0 - metres / c.safe_distance, 0.0)
-    avoid = -c.avoid_gain * xp.dot(push * push, p.ray_sin)
+    avoid = -c.avoid_gain * (push * push * p.ray_sin).sum(axis=-1)
     # masked readings: the sensor range where the ray sees no object of the kind
-    front = (metres[6:11] + ~repulsive[6:11] * p.sensor_range).min()          # |angle| <= 22.5
+    front = (metres[..., 6:11] + ~repulsive[..., 6:11] * p.sensor_range).min(axis=-1)   # |angle| <= 22.5
     blocked = c.front_gain * xp.maximum(1.0 - front / c.front_distance, 0.0)
     # The followed wall as the line through the hits of that side's 90 and 67.5 degree rays
     # (from the chassis centre; a ray that sees no wall reads as far away): its angle to the
     # heading (> 0: converging) and its distance from the centre. Rays 0 and 2 are -90 and
     # -67.5 degrees (right), 16 and 14 their mirror images (left).
-    i90, i67 = xp.where(s.side > 0, 0, 16), xp.where(s.side > 0, 2, 14)
     far = p.sensor_range + p.radius
-    c90 = xp.where(wall[i90], metres[i90] + p.radius, far)
-    c67 = xp.where(wall[i67], metres[i67] + p.radius, far)
+    centre = xp.where(wall, metres + p.radius, far)       # (..., 17) hit distance from the centre
+    right = s.side > 0
+    c90 = xp.where(right, centre[..., 0], centre[..., 16])
+    c67 = xp.where(right, centre[..., 2], centre[..., 14])
     dx, dy = c67 * _COS67, c90 - c67 * _SIN67
     wall_angle = xp.degrees(xp.arctan2(dy, dx))
     wall_distance = c90 * dx / xp.sqrt(dx * dx + dy * dy)
@@ -125,8 +126,8 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     # wall it follows has just opened (the right- or left-hand rule).
     blocked = xp.where(side_open & following, -blocked, blocked)
     target = hit_class == CLASS_TARGET
-    n_target = target.sum()
-    attract = c.target_gain * (target * angle).sum() / xp.maximum(n_target, 1)
+    n_target = target.sum(axis=-1)
+    attract = c.target_gain * (target * angle).sum(axis=-1) / xp.maximum(n_target, 1)
     wander = (1.0 - c.wander_decay) * s.wander + c.wander_sigma * wander_noise
     turn = avoid + s.side * blocked + xp.where(n_target > 0, attract, s.side * follow) + wander
     turn = clip(xp, turn, -p.max_turn_deg, p.max_turn_deg)

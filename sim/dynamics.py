@@ -1,4 +1,5 @@
-"""Targets and dynamic obstacles (array-API code, shared by both backends)."""
+"""Targets and dynamic obstacles (array-API code, shared by both backends; any leading batch
+axes on the robot position and the state)."""
 
 from __future__ import annotations
 
@@ -23,12 +24,12 @@ def target_step(xp, p: WorldParams, xy, timer):
       (timer, mocap_pos): the new timers and the (nT, 3) positions of the target bodies.
     """
     if p.target_xy.shape[0] == 0:
-        return timer, xp.zeros((0, 3), xp.float32)
-    dist = xp.sqrt(((p.target_xy - xy) ** 2).sum(axis=-1))
+        return timer, xp.zeros(xy.shape[:-1] + (0, 3), xp.float32)
+    dist = xp.sqrt(((p.target_xy - xy[..., None, :]) ** 2).sum(axis=-1))
     captured = (timer == 0) & (dist < p.capture_radius)
     timer = xp.where(captured, p.refractory_steps, xp.maximum(timer - 1, 0)).astype(xp.int32)
     z = xp.where(timer == 0, p.target_half, HIDDEN_Z)     # a target box stands on the floor
-    return timer, xp.concatenate([p.target_xy, z[:, None]], axis=-1)
+    return timer, xp.concatenate([xp.broadcast_to(p.target_xy, z.shape + (2,)), z[..., None]], axis=-1)
 
 
 def obstacle_step(xp, p: WorldParams, xy, s, direction, visible, uniform):
@@ -41,16 +42,17 @@ def obstacle_step(xp, p: WorldParams, xy, s, direction, visible, uniform):
     clearance of the robot.
 
     Args:
-      xy: (2,) robot position. s: (K,) position along the segment in [0, 1].
-      direction: (K,) +1 or -1. visible: (K,) bool. uniform: (K,) U(0, 1) draws.
+      xy: (..., 2) robot position. s: (..., K) position along the segment in [0, 1].
+      direction: (..., K) +1 or -1. visible: (..., K) bool. uniform: (..., K) U(0, 1) draws.
 
     Returns:
-      (s, direction, visible, mocap_pos (K, 3)).
+      (s, direction, visible, mocap_pos (..., K, 3)).
     """
     if p.obstacle_p0.shape[0] == 0:
-        return s, direction, visible, xp.zeros((0, 3), xp.float32)
+        return s, direction, visible, xp.zeros(xy.shape[:-1] + (0, 3), xp.float32)
     seg = p.obstacle_p1 - p.obstacle_p0
-    centre = p.obstacle_p0 + s[:, None] * seg
+    xy = xy[..., None, :]                                  # (..., 1, 2) against (K, 2)
+    centre = p.obstacle_p0 + s[..., None] * seg
     near = box_gap(xp, xy, centre, p.obstacle_half) - p.radius < p.obstacle_clearance
     towards = ((xy - centre) * seg).sum(axis=-1) * direction > 0
     direction = xp.where(near & towards, -direction, direction)
@@ -60,6 +62,6 @@ def obstacle_step(xp, p: WorldParams, xy, s, direction, visible, uniform):
     s = xp.where(p.obstacle_blink, s, clip(xp, moved, 0.0, 1.0))
     toggled = xp.where(uniform < p.obstacle_toggle, ~visible, visible)
     visible = xp.where(p.obstacle_blink, toggled & (visible | ~near), True)
-    centre = p.obstacle_p0 + s[:, None] * seg
+    centre = p.obstacle_p0 + s[..., None] * seg
     z = xp.where(visible, OBSTACLE_HALF_HEIGHT, HIDDEN_Z)
-    return s, direction, visible, xp.concatenate([centre, z[:, None]], axis=-1)
+    return s, direction, visible, xp.concatenate([centre, z[..., None]], axis=-1)

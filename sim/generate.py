@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from rcnav.kinds import Backend, BackendChoice, one_of, values
 
-from .backend_c import rollout_c
+from .backend_c import rollout_c, rollout_c_batch
 from .batch_store import BatchStoreWriter
 from .config import ConfigError, RolloutConfig
 from .mjx_import import load_mjx
@@ -24,6 +24,9 @@ from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
 MAX_BATCH = 1_000_000      # stores of one batch (one folder)
+# C rollouts stepped in lockstep by one process (``backend_c.rollout_c_batch``): the numpy
+# part of a step is shared by the group; 64 holds a group's chunks in ~200 MB at full rate
+LOCKSTEP = 64
 # modules of rcnav.sim that do not change what a rollout writes (left out of code_fingerprint)
 NOT_DATA_CODE = ("check.py", "dataset.py", "processes.py", "determinism.py", "exploration.py", "mjx_import.py")
 VERSIONED = ("rcnav", "mujoco", "mujoco-mjx", "jax", "numpy", "zarr", "dm-control")
@@ -105,9 +108,62 @@ def generate(config: RolloutConfig, out: str | Path, *, overwrite: bool = False,
     return Path(out)
 
 
-def _generate_one(args) -> str:
-    config, out, overwrite = args
-    return str(generate(config, out, overwrite=overwrite, progress=False))
+def _generate_group(args) -> int:
+    """One process's share of a C batch: a group of consecutive seeds in lockstep (one alone
+    as ``generate``); returns the number of rollouts."""
+    config, paths, overwrite = args
+    if len(paths) == 1:
+        generate(config, paths[0], overwrite=overwrite, progress=False)
+    else:
+        world = make_world(config.world, config.resample_factor)
+        _write_batch(world, config, paths, "c", overwrite, progress=False, writers=0)
+    return len(paths)
+
+
+def lockstep_groups(batch: int, workers: int) -> list[range]:
+    """Consecutive batch elements split into groups of at most ``LOCKSTEP``, as even as
+    possible and at least one per worker (every core busy)."""
+    n = min(batch, max(workers, -(-batch // LOCKSTEP)))
+    bounds = [round(i * batch / n) for i in range(n + 1)]
+    return [range(a, b) for a, b in zip(bounds, bounds[1:])]
+
+
+def _write_batch(world: SimWorld, config: RolloutConfig, paths: list[Path], backend: str, overwrite: bool,
+                 progress: bool, writers: int, on_chunk=None) -> None:
+    """Runs the rollouts of seeds ``config.seed ..`` as one batch (``rollout_mjx`` or
+    ``rollout_c_batch``) into one store each, resuming the stores of an interrupted run."""
+    batch = len(paths)
+    configs = [dataclasses.replace(config, seed=config.seed + b) for b in range(batch)]
+    fresh = not any(p.exists() for p in paths)
+    stores = BatchStoreWriter([(p, _writer_kwargs(world, c, backend, overwrite))
+                               for c, p in zip(configs, paths)], writers)
+    try:
+        if fresh:        # nothing to resume: the rollouts start while the workers create the stores
+            done, carries = 0, None
+        else:
+            # Resume: the stores of a batch commit one after another, so a kill can leave them
+            # one chunk apart; all continue from the earliest commit (each keeps two carries).
+            done = min(stores.committed)
+            carries = stores.align(done)
+        start_chunk = done // config.chunk_steps
+        if backend == "mjx":
+            from .backend_mjx import rollout_mjx
+            chunks = rollout_mjx(world, config, batch, start_chunk, carries if done else None)
+        else:
+            chunks = rollout_c_batch(world, config, batch, start_chunk, carries if done else None)
+        with tqdm(total=config.steps * batch, initial=done * batch, unit="step", unit_scale=True,
+                  disable=not progress, desc=f"{world.spec.name} {backend} x{batch}") as bar:
+            for chunk in chunks:
+                start = chunk.index * config.chunk_steps
+                stores.write_chunk(chunk.index, chunk.resampled, chunk.full, chunk.carry,
+                                   [(start + np.flatnonzero(r)).tolist() for r in chunk.resets])
+                bar.update(chunk.resets.shape[1] * batch)
+                if on_chunk is not None:
+                    on_chunk(chunk.index)
+            stores.finish()
+    except BaseException:
+        stores.abort()
+        raise
 
 
 def default_backend(batch: int) -> str:
@@ -124,7 +180,8 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
     each: ``out_dir/<world>_seed<seed>.zarr``.
 
     Args:
-      backend: ``c`` (one process per core), ``mjx`` (one vmapped batch), or ``auto``.
+      backend: ``c`` (groups of up to ``LOCKSTEP`` consecutive seeds stepped in lockstep, one
+        process per core), ``mjx`` (one vmapped batch), or ``auto``.
       writers: with ``mjx``, processes writing the stores (0: this process); by default none
         below a batch of 64, else one per core but one. They are spawned: a script calling
         this needs the ``if __name__ == "__main__":`` guard, as for any multiprocessing.
@@ -157,39 +214,15 @@ def generate_batch(config: RolloutConfig, out_dir: str | Path, batch: int, *, ba
         if batch == 1:
             return [generate(configs[0], paths[0], overwrite=overwrite, progress=progress, world=world)]
         workers = min(batch, os.cpu_count() or 1)
+        groups = lockstep_groups(batch, workers)
+        tasks = [(configs[g[0]], paths[g[0]:g[-1] + 1], overwrite) for g in groups]
         with cpu_process_pool(workers) as pool, \
                 tqdm(total=batch, unit="rollout", disable=not progress, desc=f"{world.spec.name} c") as bar:
-            for _ in pool.map(_generate_one, [(c, p, overwrite) for c, p in zip(configs, paths)]):
-                bar.update(1)
+            for n in pool.map(_generate_group, tasks):
+                bar.update(n)
         return paths
-    from .backend_mjx import rollout_mjx
-
     # writer processes: one per core but one (the parent feeds the device)
     if writers is None:
         writers = 0 if batch < 64 else max(1, min(32, (os.cpu_count() or 2) - 1))
-    fresh = not any(p.exists() for p in paths)
-    stores = BatchStoreWriter([(p, _writer_kwargs(world, c, "mjx", overwrite))
-                               for c, p in zip(configs, paths)], writers)
-    try:
-        if fresh:        # nothing to resume: the device starts while the workers create the stores
-            done, carries = 0, None
-        else:
-            # Resume: the stores of a batch commit one after another, so a kill can leave them
-            # one chunk apart; all continue from the earliest commit (each keeps two carries).
-            done = min(stores.committed)
-            carries = stores.align(done)
-        start_chunk = done // config.chunk_steps
-        with tqdm(total=config.steps * batch, initial=done * batch, unit="step", unit_scale=True,
-                  disable=not progress, desc=f"{world.spec.name} mjx x{batch}") as bar:
-            for chunk in rollout_mjx(world, config, batch, start_chunk, carries if done else None):
-                start = chunk.index * config.chunk_steps
-                stores.write_chunk(chunk.index, chunk.resampled, chunk.full, chunk.carry,
-                                   [(start + np.flatnonzero(r)).tolist() for r in chunk.resets])
-                bar.update(chunk.resets.shape[1] * batch)
-                if on_chunk is not None:
-                    on_chunk(chunk.index)
-            stores.finish()
-    except BaseException:
-        stores.abort()
-        raise
+    _write_batch(world, config, paths, "mjx", overwrite, progress, writers, on_chunk)
     return paths

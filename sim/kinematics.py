@@ -1,4 +1,4 @@
-"""Differential-drive kinematics (array-API code, shared by both backends)."""
+"""Differential-drive kinematics (array-API code, shared by both backends; any leading batch axes)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ def wheel_speeds(xp, p: WorldParams, turn_deg):
     """Wheel speeds (left, right) [m/s] that turn the heading by ``turn_deg`` in one step
     at the constant forward speed (axle = 2 radius)."""
     omega = xp.radians(turn_deg) / p.timestep
-    return xp.array([p.speed - omega * p.radius, p.speed + omega * p.radius])
+    return xp.stack([p.speed - omega * p.radius, p.speed + omega * p.radius], axis=-1)
 
 
 def base_velocity(xp, p: WorldParams, heading, wheels):
     """Planar base joint velocities (vx, vy, yaw rate) of the wheel speeds."""
-    v = 0.5 * (wheels[0] + wheels[1])
-    omega = (wheels[1] - wheels[0]) / (2 * p.radius)
-    return xp.array([v * xp.cos(heading), v * xp.sin(heading), omega])
+    left, right = wheels[..., 0], wheels[..., 1]
+    v = 0.5 * (left + right)
+    omega = (right - left) / (2 * p.radius)
+    return xp.stack([v * xp.cos(heading), v * xp.sin(heading), omega], axis=-1)

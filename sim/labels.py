@@ -1,4 +1,5 @@
-"""Labels of a pose: location point and events (array-API code, shared by both backends)."""
+"""Labels of a pose: location point and events (array-API code, shared by both backends; any
+leading batch axes on positions and state)."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ from .xputil import clip
 def location_label(xp, p: WorldParams, xy):
     """Id of the nearest reachable location point (``mjcf.labels``), -1 where none."""
     ny, nx = p.label_grid.shape
-    ix, iy = clip(xp, (xy / p.label_resolution).astype(xp.int32), 0, xp.array([nx - 1, ny - 1]))
-    return p.label_grid[iy, ix]
+    cell = clip(xp, (xy / p.label_resolution).astype(xp.int32), 0, xp.array([nx - 1, ny - 1]))
+    return p.label_grid[cell[..., 1], cell[..., 0]]
 
 
 def event_step(xp, p: WorldParams, prev_xy, xy, event_id, timer):
@@ -25,14 +26,15 @@ def event_step(xp, p: WorldParams, prev_xy, xy, event_id, timer):
     """
     n_events = p.event_p0.shape[0]
     if n_events == 0:
-        zero = xp.zeros((), xp.int32)
+        zero = xp.zeros(xy.shape[:-1], xp.int32)
         return zero, zero, zero
     seg = p.event_p1 - p.event_p0
+    prev_xy, xy = prev_xy[..., None, :], xy[..., None, :]          # (..., 1, 2) against (E, 2)
     before = ((prev_xy - p.event_p0) * p.event_normal).sum(axis=-1)
     after = ((xy - p.event_p0) * p.event_normal).sum(axis=-1)
     t = ((xy - p.event_p0) * seg).sum(axis=-1) / (seg * seg).sum(axis=-1)
     crossed = (before < 0) & (after >= 0) & (t >= 0) & (t <= 1)
-    new_id = xp.where(crossed, xp.arange(1, n_events + 1, dtype=xp.int32), 0).max()
+    new_id = xp.where(crossed, xp.arange(1, n_events + 1, dtype=xp.int32), 0).max(axis=-1)
     timer = xp.where(new_id > 0, p.event_steps[xp.maximum(new_id - 1, 0)],
                      xp.maximum(timer - 1, 0)).astype(xp.int32)
     event_id = xp.where(new_id > 0, new_id, event_id).astype(xp.int32)

@@ -30,7 +30,7 @@ class StepInputs(NamedTuple):
     wander_noise: Any       # () standard normal
     blink_uniform: Any      # (K,) uniform
     switch_uniform: Any     # () uniform
-    kidnap: Any             # () int: move the robot to this location point first; -1 or None: stay
+    kidnap: Any             # () int: move the robot(s) to this location point first; -1 or None: stay
     scripted_turn: Any = None   # () steering [deg] replacing the controller's (open loop)
 
 
@@ -70,24 +70,25 @@ class Physics:
 
 
 def healthy(xp, qpos, qvel):
-    """The guard's test: finite positions (their sum is finite) and every speed below
-    ``MAX_SPEED`` (a NaN speed fails the comparison)."""
-    return xp.isfinite(xp.sum(qpos)) & (xp.max(xp.abs(qvel)) < MAX_SPEED)   # a NaN or inf spreads to both
+    """The guard's test, per robot (leading axes kept): finite positions (their sum is
+    finite) and every speed below ``MAX_SPEED`` (a NaN speed fails the comparison)."""
+    return xp.isfinite(xp.sum(qpos, axis=-1)) & (xp.max(xp.abs(qvel), axis=-1) < MAX_SPEED)
 
 
 def ray_frame(xp, p: WorldParams, pose):
-    """Origin (3,) and unit directions (17, 3) of the rays of a robot at ``pose``: from the
-    chassis centre at sensor height, along each rangefinder site's axis (the one place
-    both backends and the renderer take them from)."""
-    direction = pose[2] + p.ray_angles
+    """Origin (..., 3) and unit directions (..., 17, 3) of the rays of robots at ``pose``
+    (..., 3): from the chassis centre at sensor height, along each rangefinder site's axis
+    (the one place both backends and the renderer take them from)."""
+    direction = pose[..., 2, None] + p.ray_angles
     directions = xp.stack([xp.cos(direction), xp.sin(direction), xp.zeros_like(direction)], axis=-1)
-    origin = xp.asarray([pose[0], pose[1], p.radius], dtype=pose.dtype)
+    origin = xp.stack([pose[..., 0], pose[..., 1], xp.full_like(pose[..., 0], p.radius)], axis=-1)
     return origin, directions
 
 
 def control_step(xp, sim: Physics, p: WorldParams, c: ControllerParams, points, data, state: A.AgentState,
                  inputs: StepInputs):
-    """One control step of one robot.
+    """One control step of one robot, or of a batch in lockstep (leading axes on the pose,
+    the state and the draws; ``sim`` reads and writes the batch's physics).
 
     Args:
       points: (L, 2) location points (kidnapping targets).
@@ -98,13 +99,14 @@ def control_step(xp, sim: Physics, p: WorldParams, c: ControllerParams, points, 
     ok = healthy(xp, sim.position(data), sim.velocity(data))
     data, state = sim.restart(data, state, ok)
     if inputs.kidnap is not None and points.shape[0]:      # None: no kidnapping in this run (C)
-        moved = inputs.kidnap >= 0
+        kidnap = xp.asarray(inputs.kidnap)
+        moved = kidnap >= 0
         pose = sim.pose(data)
-        xy = xp.where(moved, points[xp.maximum(inputs.kidnap, 0)], pose[:2])
+        xy = xp.where(moved[..., None], points[xp.maximum(kidnap, 0)], pose[..., :2])
         data = sim.move_to(data, xy, moved)
-        state = state._replace(prev_xy=xp.where(moved, xy, state.prev_xy))
+        state = state._replace(prev_xy=xp.where(moved[..., None], xy, state.prev_xy))
     pose = sim.pose(data)
-    state, target_mocap, obstacle_mocap = A.world_step(xp, p, state, pose[:2], inputs.blink_uniform)
+    state, target_mocap, obstacle_mocap = A.world_step(xp, p, state, pose[..., :2], inputs.blink_uniform)
     data = sim.place(data, target_mocap, obstacle_mocap)
     dist, geom = sim.cast(data, *ray_frame(xp, p, pose))
     state, qvel, wheels, record = A.agent_step(

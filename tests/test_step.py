@@ -75,21 +75,23 @@ def test_the_guard_restarts_a_broken_state(worlds):
     world = worlds("maze64")
     p = host_params(world.params)
     sim = CPhysics(world, p)
-    data = mujoco.MjData(world.model)
-    reset(world, data)
-    start = data.qpos.copy()
-    state = A.initial_state(np, p, data.qpos[world.ids.qpos_adr[:2]])
-    inputs = StepInputs(np.zeros(17), 0.0, np.zeros(0), 0.5, None)
+    data = [mujoco.MjData(world.model) for _ in range(2)]      # a batch of two in lockstep
+    for d in data:
+        reset(world, d)
+    start = data[0].qpos.copy()
+    state = A.initial_state(np, p, np.stack([d.qpos[world.ids.qpos_adr[:2]] for d in data]))
+    inputs = StepInputs(np.zeros((2, 17)), np.zeros(2), np.zeros((2, 0)), np.full(2, 0.5), None)
     points = np.array(world.spec.location_points, np.float64)
     data, state, _, was_reset = control_step(np, sim, p, RolloutConfig().controller, points, data, state, inputs)
-    assert not was_reset and not np.array_equal(data.qpos, start)
-    state = state._replace(event_timer=np.int32(9))
+    assert not was_reset.any() and not np.array_equal(data[0].qpos, start)
+    state = state._replace(lane=np.full(2, 0.1, np.float32))    # kept by the step (no random switch drawn)
     for broken in (np.nan, 2 * MAX_SPEED):
-        data.qvel[0] = broken
+        data[1].qvel[0] = broken                                 # only the second one breaks
         data, after, record, was_reset = control_step(np, sim, p, RolloutConfig().controller, points, data, state,
                                                       inputs)
-        assert was_reset and after.event_timer != 9           # the agent state restarted too
-        np.testing.assert_array_equal(record.pose, start[world.ids.qpos_adr])   # sensed from the start pose
+        assert was_reset.tolist() == [False, True]
+        assert after.lane[1] == 0 and after.lane[0] == np.float32(0.1)   # its agent state restarted too
+        np.testing.assert_array_equal(record.pose[1], start[world.ids.qpos_adr])   # sensed from the start pose
         assert np.isfinite(record.distance).all()
 
 

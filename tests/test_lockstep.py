@@ -1,0 +1,85 @@
+"""C rollouts in lockstep (``backend_c.rollout_c_batch``): every rollout of a batch is bit-
+identical to its seed run alone, resumes from its carry, and ``generate_batch`` writes the
+same stores, byte for byte, whether a seed ran alone or in a group (also after an
+interruption)."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rcnav.sim.backend_c import rollout_c, rollout_c_batch
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.store import is_complete
+from rcnav.sim.generate import LOCKSTEP, _write_batch, generate, generate_batch, lockstep_groups, store_name
+
+WORLDS = ["corridor", "corridor_blink", "maze64", "symmetric29", "maze64_moving"]
+
+
+def digest(path: Path) -> dict:
+    return {str(f.relative_to(path)): hashlib.sha256(f.read_bytes()).hexdigest()
+            for f in sorted(path.rglob("*")) if f.is_file()}
+
+
+@pytest.mark.parametrize("name", WORLDS)
+def test_a_batch_in_lockstep_equals_each_seed_alone(worlds, name):
+    world = worlds(name)
+    kidnap = ((300, 2), (700, 0)) if len(world.spec.location_points) > 2 else ()
+    config = RolloutConfig(world=name, steps=1200, chunk_steps=600, seed=3, kidnap=kidnap)
+    batch = list(rollout_c_batch(world, config, 3))
+    for b in range(3):
+        alone = list(rollout_c(world, dataclasses.replace(config, seed=3 + b)))
+        for chunk, one in zip(batch, alone):
+            for k, v in one.full.items():
+                np.testing.assert_array_equal(chunk.full[k][b], v, err_msg=f"{k}, element {b}")
+            for k, v in one.resampled.items():
+                np.testing.assert_array_equal(chunk.resampled[k][b], v, err_msg=f"resampled {k}, element {b}")
+            for k, v in one.carry.items():
+                np.testing.assert_array_equal(chunk.carry[b][k], v, err_msg=f"carry {k}, element {b}")
+    # continued from the carries after the first chunk: the second chunk again
+    (resumed,) = list(rollout_c_batch(world, config, 3, start_chunk=1, carries=batch[0].carry))
+    for k, v in batch[1].full.items():
+        np.testing.assert_array_equal(resumed.full[k], v, err_msg=k)
+
+
+def test_lockstep_groups_cover_the_batch_evenly():
+    for batch in (2, 3, 5, 64, 65, 1000):
+        for workers in (1, 2, 16):
+            groups = lockstep_groups(batch, workers)
+            assert [i for g in groups for i in g] == list(range(batch))
+            sizes = [len(g) for g in groups]
+            assert max(sizes) <= LOCKSTEP and max(sizes) - min(sizes) <= 1
+            assert len(groups) >= min(batch, workers)
+
+
+@pytest.mark.subprocess
+def test_generate_batch_writes_the_stores_of_single_runs(tmp_path):
+    config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)
+    generate_batch(config, tmp_path / "batch", 3, backend="c", progress=False)   # groups of 2 and 1 on 2 cores
+    for b in range(3):
+        name = store_name(config.world, 5 + b)
+        alone = generate(dataclasses.replace(config, seed=5 + b), tmp_path / "alone" / name, progress=False)
+        assert digest(tmp_path / "batch" / name) == digest(alone)
+
+
+def test_an_interrupted_lockstep_group_resumes_byte_identical(worlds, tmp_path):
+    world = worlds("corridor_blink")
+    config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)
+    paths = [tmp_path / "a" / store_name(config.world, 5 + b) for b in range(2)]
+    _write_batch(world, config, paths, "c", overwrite=False, progress=False, writers=0)
+
+    def stop(index):
+        if index == 1:
+            raise KeyboardInterrupt
+
+    again = [tmp_path / "b" / p.name for p in paths]
+    with pytest.raises(KeyboardInterrupt):
+        _write_batch(world, config, again, "c", overwrite=False, progress=False, writers=0, on_chunk=stop)
+    assert not any(is_complete(p) for p in again)
+    _write_batch(world, config, again, "c", overwrite=False, progress=False, writers=0)
+    for p, q in zip(paths, again):
+        assert digest(p) == digest(q)
