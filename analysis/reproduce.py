@@ -118,14 +118,33 @@ def is_done(path: Path, config) -> bool:
     return is_complete(path) and not stale(path, config)
 
 
-def _generate(job) -> tuple[str, float]:
-    """Writes one dataset; returns its path and the seconds it took in its process."""
-    from rcnav.sim.generate import generate
+def _generate(group) -> tuple[str, float]:
+    """Writes one dataset, or a group of consecutive seeds of one config in lockstep
+    (``sim.generate``'s C batch path); returns the first path and the seconds it took."""
+    from rcnav.sim.generate import _generate_group
 
-    config, path = job      # an incomplete store of an earlier run of this command is resumed
+    configs, paths = group   # an incomplete store of an earlier run of this command is resumed
     start = time.perf_counter()
-    return (str(generate(config, path, progress=False, overwrite=stale(path, config, say=False))),
-            time.perf_counter() - start)
+    _generate_group((configs[0], paths, any(stale(p, c, say=False) for p, c in zip(paths, configs))))
+    return str(paths[0]), time.perf_counter() - start
+
+
+def lockstep_jobs(jobs: list) -> list[tuple[list, list]]:
+    """``(config, path)`` jobs gathered into groups of the same config with consecutive seeds
+    (trajectories of one experiment), each run in lockstep by one process."""
+    import dataclasses as dc
+
+    groups: list[tuple[list, list]] = []
+    for config, path in jobs:
+        if groups:
+            last, paths = groups[-1]
+            if (dc.replace(last[-1], seed=config.seed) == config and config.seed == last[-1].seed + 1
+                    and path.parent == paths[-1].parent):
+                last.append(config)
+                paths.append(path)
+                continue
+        groups.append(([config], [path]))
+    return groups
 
 
 def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = True) -> list[tuple[str, float]]:
@@ -147,21 +166,24 @@ def generate_all(out: Path, scale: Scale, trajectories: int, progress: bool = Tr
                 generate_batch(config, paths[0].parent, trajectories, backend="mjx", progress=progress,
                                overwrite=any(stale(p, c) for p, c in zip(paths, configs)))
                 timings.append((f"{e.world} x{trajectories} (MJX batch)", time.perf_counter() - start))
-    # complete stores of an earlier run of this code are reused; stale ones are made anew
-    jobs = [j for j in jobs if not is_done(j[1], j[0])]
-    if not jobs:
+    # complete stores of an earlier run of this code are reused; stale ones are made anew;
+    # the trajectories of one experiment run in lockstep in one process
+    groups = lockstep_jobs([j for j in jobs if not is_done(j[1], j[0])])
+    if not groups:
         return timings
-    workers = min(len(jobs), os.cpu_count() or 1)
+    workers = min(len(groups), os.cpu_count() or 1)
     # the longest first, so the pool stays busy to the end
-    jobs.sort(key=lambda j: -j[0].steps)
+    groups.sort(key=lambda g: -g[0][0].steps * len(g[0]))
     with cpu_process_pool(workers) as pool, \
-            tqdm(total=sum(j[0].steps for j in jobs), unit="step", unit_scale=True, disable=not progress,
-                 desc="datasets (C MuJoCo)") as bar:
-        futures = [(pool.submit(_generate, j), j[0].steps) for j in jobs]
-        for f, steps in futures:
+            tqdm(total=sum(g[0][0].steps * len(g[0]) for g in groups), unit="step", unit_scale=True,
+                 disable=not progress, desc="datasets (C MuJoCo)") as bar:
+        futures = [(pool.submit(_generate, g), g) for g in groups]
+        for f, (configs, paths) in futures:
             path, seconds = f.result()
-            timings.append((str(Path(path).relative_to(out / "data")), seconds))
-            bar.update(steps)
+            name = str(Path(path).relative_to(out / "data"))
+            timings.append((name if len(paths) == 1 else f"{name} and {len(paths) - 1} more seeds (lockstep)",
+                            seconds))
+            bar.update(configs[0].steps * len(configs))
     return timings
 
 

@@ -98,6 +98,11 @@ def reset(world: SimWorld, data: mujoco.MjData) -> None:
     mujoco.mj_forward(world.model, data)
 
 
+def rows(parts: list) -> np.ndarray:
+    """The rows of a batch stacked on a leading axis (one row: a view, no copy)."""
+    return parts[0][None] if len(parts) == 1 else np.stack(parts)
+
+
 class CPhysics(Physics):
     """The C MuJoCo side of ``step.control_step`` for a batch of rollouts in lockstep: ``data``
     is the list of their ``MjData`` (changed in place and passed through), every array the
@@ -109,16 +114,16 @@ class CPhysics(Physics):
         self.rays = RayCaster(world)
 
     def pose(self, data):
-        return np.stack([d.qpos[self.ids.qpos_adr] for d in data])
+        return rows([d.qpos[self.ids.qpos_adr] for d in data])
 
     def position(self, data):
-        return np.stack([d.qpos for d in data])
+        return rows([d.qpos for d in data])
 
     def velocity(self, data):
-        return np.stack([d.qvel for d in data])
+        return rows([d.qvel for d in data])
 
     def touch(self, data):
-        return np.stack([d.sensordata[self.ids.touch_adr] for d in data])
+        return rows([d.sensordata[self.ids.touch_adr] for d in data])
 
     def restart(self, data, state, ok):
         if ok.all():
@@ -185,8 +190,8 @@ def rollout_c_batch(world: SimWorld, config: RolloutConfig, batch: int, start_ch
         reset(world, d)
     keys = [rollout_key(config.seed + b) for b in range(batch)]
     if carries is not None:
-        rows = [restore_carry(d, carry) for d, carry in zip(datas, carries)]
-        state = A.AgentState(*(np.stack(v) for v in zip(*rows)))
+        restored = [restore_carry(d, carry) for d, carry in zip(datas, carries)]
+        state = A.AgentState(*(np.stack(v) for v in zip(*restored)))
     else:
         state = A.initial_state(np, p, np.stack([d.qpos[ids.qpos_adr[:2]] for d in datas]))
     kidnap = {step: loc for step, loc in config.kidnap}

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from .params import WorldParams
+from .xputil import stack_last
 
 
 def wheel_speeds(xp, p: WorldParams, turn_deg):
     """Wheel speeds (left, right) [m/s] that turn the heading by ``turn_deg`` in one step
     at the constant forward speed (axle = 2 radius)."""
     omega = xp.radians(turn_deg) / p.timestep
-    return xp.stack([p.speed - omega * p.radius, p.speed + omega * p.radius], axis=-1)
+    return stack_last(xp, [p.speed - omega * p.radius, p.speed + omega * p.radius])
 
 
 def base_velocity(xp, p: WorldParams, heading, wheels):
@@ -17,4 +18,4 @@ def base_velocity(xp, p: WorldParams, heading, wheels):
     left, right = wheels[..., 0], wheels[..., 1]
     v = 0.5 * (left + right)
     omega = (right - left) / (2 * p.radius)
-    return xp.stack([v * xp.cos(heading), v * xp.sin(heading), omega], axis=-1)
+    return stack_last(xp, [v * xp.cos(heading), v * xp.sin(heading), omega])

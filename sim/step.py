@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 from . import agent as A
 from .controller import ControllerParams
 from .params import WorldParams
+from .xputil import stack_last
 
 MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
 
@@ -80,8 +81,8 @@ def ray_frame(xp, p: WorldParams, pose):
     (..., 3): from the chassis centre at sensor height, along each rangefinder site's axis
     (the one place both backends and the renderer take them from)."""
     direction = pose[..., 2, None] + p.ray_angles
-    directions = xp.stack([xp.cos(direction), xp.sin(direction), xp.zeros_like(direction)], axis=-1)
-    origin = xp.stack([pose[..., 0], pose[..., 1], xp.full_like(pose[..., 0], p.radius)], axis=-1)
+    directions = stack_last(xp, [xp.cos(direction), xp.sin(direction), xp.zeros_like(direction)])
+    origin = stack_last(xp, [pose[..., 0], pose[..., 1], xp.full_like(pose[..., 0], p.radius)])
     return origin, directions
 
 

@@ -83,3 +83,19 @@ def test_an_interrupted_lockstep_group_resumes_byte_identical(worlds, tmp_path):
     _write_batch(world, config, again, "c", overwrite=False, progress=False, writers=0)
     for p, q in zip(paths, again):
         assert digest(p) == digest(q)
+
+
+def test_reproduce_runs_the_trajectories_of_an_experiment_in_lockstep(tmp_path):
+    from rcnav.analysis.experiments import QUICK_SCALE
+    from rcnav.analysis.reproduce import generation_jobs, lockstep_jobs
+
+    jobs = generation_jobs(tmp_path, QUICK_SCALE, 3)
+    groups = lockstep_jobs(jobs)
+    # one group per experiment (3 seeds each) and one of the kidnapping trajectory
+    assert [len(c) for c, _ in groups] == [3] * 5 + [1]
+    for configs, paths in groups:
+        assert [c.seed for c in configs] == list(range(configs[0].seed, configs[0].seed + len(configs)))
+        assert [p for _, p in jobs if p in paths] == paths
+    # a seed already done splits its experiment's group, never joins two configs
+    rest = [j for j in jobs if not (j[0].world == "maze64" and j[0].seed == 1 and not j[0].kidnap)]
+    assert sorted(len(c) for c, _ in lockstep_jobs(rest)) == [1, 1, 1, 3, 3, 3, 3]
