@@ -14,7 +14,7 @@ import sys
 import tomllib
 from pathlib import Path
 from rcnav.errors import RcnavError
-from rcnav.kinds import BackendChoice, Readout, Task, View, values
+from rcnav.kinds import BackendChoice, Readout, Start, Task, View, values
 
 
 class UserError(RcnavError):
@@ -69,7 +69,7 @@ def cmd_generate(args) -> int:
     from rcnav.sim.generate import generate
 
     data = _load_config_file(args.config)
-    for key in ("world", "steps", "seed", "chunk_steps"):
+    for key in ("world", "steps", "seed", "chunk_steps", "start"):
         value = getattr(args, key)
         if value is not None:
             data[key] = value
@@ -289,6 +289,9 @@ def parser() -> argparse.ArgumentParser:
     g.add_argument("--full-rate", action=argparse.BooleanOptionalAction, default=None,
                    help="also store every control step (default: on for one rollout, off for a batch)")
     g.add_argument("--no-noise", action="store_true", help="no Gaussian noise on distances")
+    g.add_argument("--start", choices=values(Start),
+                   help="paper (default): the world's start pose for every seed; random: a free place and "
+                        "heading drawn from each seed (trajectories that differ)")
     g.add_argument("--backend", choices=values(BackendChoice), default="auto",
                    help="c: C MuJoCo, one process per core; mjx: one vmapped batch (GPU); "
                         "auto: mjx for batches >= 64 on a GPU, else c")

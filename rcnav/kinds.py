@@ -14,6 +14,7 @@ Backend = Literal["c", "mjx"]                   # C MuJoCo on the CPU / MJX batc
 BackendChoice = Literal["c", "mjx", "auto"]     # auto: mjx for large batches on a GPU, else c
 Readout = Literal["nested", "paper"]            # rcnav's nested-CV selection / the paper's exact one
 View = Literal["top", "follow", "both"]         # rendered camera(s); both: side by side
+Start = Literal["paper", "random"]              # the world's start pose / a seeded random location and heading
 
 
 def values(kind) -> tuple[str, ...]:

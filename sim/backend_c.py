@@ -28,6 +28,7 @@ from .config import RolloutConfig
 from .noise import block_noise, rollout_key
 from .params import host_params
 from .resample import resample_records
+from .start import start_pose
 from .step import Physics, StepInputs, control_step, healthy
 from .store import ARRAYS
 from .world import SimWorld
@@ -92,9 +93,12 @@ class RayCaster:
         return dist, geom
 
 
-def reset(world: SimWorld, data: mujoco.MjData) -> None:
-    """Puts the robot at the world's start pose (the model's keyframe ``start``)."""
+def reset(world: SimWorld, data: mujoco.MjData, pose: np.ndarray | None = None) -> None:
+    """Puts the robot at the world's start pose (the model's keyframe ``start``), or at
+    ``pose`` (x, y, heading; ``sim.start.start_pose``)."""
     mujoco.mj_resetDataKeyframe(world.model, data, 0)
+    if pose is not None:
+        data.qpos[world.ids.qpos_adr] = pose
     mujoco.mj_forward(world.model, data)
 
 
@@ -109,9 +113,11 @@ class CPhysics(Physics):
     step sees has the batch axis first; decisions that MJX takes with ``where`` are Python
     branches here."""
 
-    def __init__(self, world: SimWorld, p):
+    def __init__(self, world: SimWorld, p, starts: list | None = None):
+        """``starts``: each rollout's start pose (None: the world's), where the guard restarts it."""
         self.world, self.model, self.ids, self.p = world, world.model, world.ids, p
         self.rays = RayCaster(world)
+        self.starts = starts
 
     def pose(self, data):
         return rows([d.qpos[self.ids.qpos_adr] for d in data])
@@ -130,7 +136,7 @@ class CPhysics(Physics):
             return data, state
         fields = {k: np.array(v) for k, v in state._asdict().items()}
         for b in np.flatnonzero(~ok):
-            reset(self.world, data[b])
+            reset(self.world, data[b], None if self.starts is None else self.starts[b])
             if not healthy(np, data[b].qpos, data[b].qvel):
                 raise PhysicsError(f"world {self.world.spec.name!r}: the physics state is not finite "
                                    "at the start pose")
@@ -186,8 +192,11 @@ def rollout_c_batch(world: SimWorld, config: RolloutConfig, batch: int, start_ch
         p = p._replace(noise_sigma=0.0)
     c = config.controller
     datas = [mujoco.MjData(m) for _ in range(batch)]
-    for d in datas:
-        reset(world, d)
+    # the paper's start is the keyframe itself; a random one is set over it (``sim.start``)
+    starts = None if config.start == "paper" else [start_pose(world.spec, config.seed + b, config.start)
+                                                   for b in range(batch)]
+    for b, d in enumerate(datas):
+        reset(world, d, None if starts is None else starts[b])
     keys = [rollout_key(config.seed + b) for b in range(batch)]
     if carries is not None:
         restored = [restore_carry(d, carry) for d, carry in zip(datas, carries)]
@@ -198,7 +207,7 @@ def rollout_c_batch(world: SimWorld, config: RolloutConfig, batch: int, start_ch
     points = np.array(world.spec.location_points, np.float64).reshape(-1, 2)
     n_k = p.obstacle_p0.shape[0]
     factor = config.resample_factor
-    sim = CPhysics(world, p)
+    sim = CPhysics(world, p, starts)
     n_loc, n_ev = len(world.spec.location_points), len(world.spec.events)
     record_shapes = schema.record_shapes(schema.dims(n_k, p.target_xy.shape[0]))
     for index, start in enumerate(range(0, config.steps, config.chunk_steps)):

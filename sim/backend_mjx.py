@@ -32,6 +32,7 @@ from .mjx_import import load_mjx
 from .noise import block_noise, rollout_key
 from .rays_mjx import RayCandidates, cast, world_regions
 from .resample import resample_records
+from .start import start_pose
 from .step import Physics, StepInputs, control_step
 from .world import SimWorld
 
@@ -120,22 +121,31 @@ class MjxRollout:
         # faster and one compiled program serves every seed and config of a world and shape
         self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"))
 
+        # the paper's start is one state for all elements; random starts are one per element
+        self.per_element = config.start != "paper"
         self.start = self._start_state()
         if self.sharding is not None:      # the model, params and start state on every device
             everywhere = jax.sharding.NamedSharding(self.sharding.mesh, jax.sharding.PartitionSpec())
-            self.model, self.params, self.start = jax.device_put((self.model, self.params, self.start),
-                                                                 everywhere)
+            self.model, self.params = jax.device_put((self.model, self.params), everywhere)
+            self.start = self._spread(self.start) if self.per_element else jax.device_put(self.start, everywhere)
 
     def _start_state(self):
-        """(data, agent state) of one robot at the keyframe ``start``."""
+        """(data, agent state) of one robot at the keyframe ``start``, or with ``start =
+        "random"`` of every element at its own start pose (``sim.start``), batch axis first."""
         mjx, ids = self.mjx, self.world.ids
-        qpos = jnp.asarray(self.world.model.key_qpos[0], jnp.float32)
+        qpos = np.asarray(self.world.model.key_qpos[0], np.float32)
+        if self.per_element:
+            qpos = np.repeat(qpos[None], self.batch, axis=0)
+            qpos[:, ids.qpos_adr] = [start_pose(self.world.spec, self.config.seed + b, self.config.start)
+                                     for b in range(self.batch)]
+        qpos = jnp.asarray(qpos)
 
         @jax.jit           # eager, mjx.forward would dispatch (and compile) op by op: tens of seconds
         def start(m, qpos):
-            return mjx.forward(m, mjx.make_data(m).replace(qpos=qpos))
+            forward = lambda q: mjx.forward(m, mjx.make_data(m).replace(qpos=q))   # noqa: E731
+            return jax.vmap(forward)(qpos) if self.per_element else forward(qpos)
 
-        return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[ids.qpos_adr[:2]])
+        return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[..., ids.qpos_adr[:2]])
 
     def _spread(self, tree):
         """Puts ``tree`` on the device(s), committed like a chunk's outputs (an uncommitted
@@ -143,6 +153,8 @@ class MjxRollout:
         return jax.device_put(tree, self.sharding or jax.devices()[0])
 
     def initial_carry(self):
+        if self.per_element:
+            return self._spread(self.start)
         return self._spread(jax.tree.map(lambda x: jnp.broadcast_to(x, (self.batch,) + x.shape), self.start))
 
     def carry_to_host(self, carry) -> list[dict]:
@@ -183,10 +195,11 @@ class MjxRollout:
         factor = self.config.resample_factor
         n_blocks = length // factor
         spec = self.world.spec
-        step = partial(self._step, m, p, start_state)
         per_block = jax.tree.map(lambda x: x.reshape((n_blocks, factor) + x.shape[1:]), (kidnap, steering))
 
-        def one(carry_b, key):
+        def one(carry_b, key, start_b):
+            step = partial(self._step, m, p, start_b)       # the guard restarts an element at its start
+
             def block(carry_b, xs):
                 b, (kidnap_b, steering_b) = xs
                 noise = block_noise(key, start // factor + b, 1, factor, self.n_obstacles)
@@ -202,7 +215,7 @@ class MjxRollout:
             flat = partial(jax.tree.map, lambda x: x.reshape((length,) + x.shape[2:]))
             return carry_b, (None if full is None else flat(full), resampled, flat(resets))
 
-        return jax.vmap(one)(carry, keys)
+        return jax.vmap(one, in_axes=(0, 0, 0 if self.per_element else None))(carry, keys, start_state)
 
     def run_chunk(self, carry, start: int, length: int, full_rate: bool, steering=None):
         """Dispatches one chunk (asynchronously); returns (carry, (full, resampled, resets)).

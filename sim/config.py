@@ -7,6 +7,7 @@ from typing import Any
 
 from .controller import ControllerParams
 from rcnav.errors import RcnavError
+from rcnav.kinds import Start, one_of, values
 
 
 class ConfigError(RcnavError, ValueError):
@@ -23,6 +24,7 @@ class RolloutConfig:
     full_rate: bool = True           # also store the full-rate readings
     noise: bool = True               # Gaussian noise on distances (off: sigma = 0)
     kidnap: tuple[tuple[int, int], ...] = ()   # (step, location id): move the robot there
+    start: Start = "paper"           # paper: the world's start pose; random: per seed (sim.start)
     controller: ControllerParams = ControllerParams()
 
     def validate(self, n_locations: int | None = None) -> "RolloutConfig":
@@ -49,6 +51,8 @@ class RolloutConfig:
         for name in ("full_rate", "noise"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, getattr(self, name), "must be true or false")
+        if self.start not in values(Start):
+            raise bad("start", self.start, f"must be {one_of(Start)}")
         if not isinstance(self.kidnap, (tuple, list)):
             raise bad("kidnap", self.kidnap, "must be a list of (step, location id) pairs")
         previous = -1

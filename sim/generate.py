@@ -20,6 +20,7 @@ from .config import ConfigError, RolloutConfig
 from .mjx_import import load_mjx
 from .processes import cpu_process_pool
 from .schema import dims as schema_dims
+from .start import start_pose
 from .store import StoreExistsError, StoreWriter, is_complete
 from .world import SimWorld, make_world
 
@@ -63,6 +64,7 @@ def code_fingerprint() -> str:
 def store_attrs(world: SimWorld, config: RolloutConfig, backend: str) -> dict:
     spec = json.loads(json.dumps(dataclasses.asdict(world.spec)))
     return {"config": config.to_dict(), "world": spec, "seed": config.seed, "backend": backend,
+            "start_pose": start_pose(world.spec, config.seed, config.start).tolist(),   # x, y [m], heading [rad]
             "versions": versions(), "code": code_fingerprint(),
             "n_locations": len(world.spec.location_points), "n_events": len(world.spec.events)}
 
