@@ -241,14 +241,20 @@ def cmd_check(args) -> int:
 
 def cmd_explore(args) -> int:
     from rcnav.sim.dataset import open_dataset
-    from rcnav.sim.exploration import format_figures, store_figures
+    from rcnav.sim.exploration import format_figures, store_figures, tour_agreement
 
+    tours = []
     for store in args.stores:
         try:
             figures = store_figures(open_dataset(store))
         except KeyError as exc:
             raise UserError(str(exc).strip("'\"")) from None
         print(f"{store}: {format_figures(figures)}")
+        tours.append(figures["first_visits"])
+    agreement = tour_agreement(tours)
+    if agreement is not None:
+        print(f"tours: first-visit order agreement between the {len(tours)} trajectories (Kendall tau, mean over "
+              f"pairs; 1 = the same tour): {agreement:.2f}")
     return 0
 
 

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rcnav.sim.exploration import tour_agreement
+
 from .experiments import PAPER_TARGETS
 from .train import csv_text
 
@@ -179,17 +181,21 @@ def exploration_markdown(results) -> str:
     lines = ["Exploration (per dataset, mean over trajectories; written with each store, `rcnav explore`): "
              "locations visited in the whole run and the fewest in any third; loitering = samples in a "
              "window of 20 whose positions all stay within 1 m of the window's mean; touches = samples "
-             "with a touch; effective locations = exp(occupancy entropy).", "",
-             "| exp. | world | locations | visited | fewest in a third | loitering | touches | effective locations |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|"]
+             "with a touch; effective locations = exp(occupancy entropy); tour agreement = Kendall tau of the "
+             "first-visit orders of the trajectories, mean over pairs (1: the same tour).", "",
+             "| exp. | world | locations | visited | fewest in a third | loitering | touches | effective locations "
+             "| tour agreement |",
+             "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
     for r in results:
         ex = r.exploration
         if not ex:
             continue
         mean = lambda k: float(np.mean([f[k] for f in ex]))   # noqa: E731
+        tau = tour_agreement([f["first_visits"] for f in ex if "first_visits" in f])
+        agreement = "" if tau is None else f"{tau:.2f}"
         lines.append(f"| {r.experiment.id} | {r.experiment.world} | {ex[0]['n_locations']} | {mean('visited'):.1f} | "
                      f"{min(min(f['visited_per_third']) for f in ex)} | {100 * mean('loitering'):.1f} % | "
-                     f"{100 * mean('touches'):.1f} % | {mean('effective_locations'):.1f} |")
+                     f"{100 * mean('touches'):.1f} % | {mean('effective_locations'):.1f} | {agreement} |")
     return "\n".join(lines) + "\n"
 
 

@@ -7,7 +7,12 @@
   stay within ``LOITER_RADIUS`` of the window's mean position;
 - ``touches``: the share of samples in whose block any touch sensor fired;
 - ``effective_locations``: exp of the entropy of the location occupancy (the number of
-  equally visited locations with the same entropy; ``n_locations`` at uniform occupancy).
+  equally visited locations with the same entropy; ``n_locations`` at uniform occupancy);
+- ``first_visits``: the location ids in the order of their first visit (the tour).
+
+How different several trajectories are: :func:`tour_agreement`, the mean over pairs of the
+Kendall rank correlation of their first-visit orders (1: the same tour, e.g. every seed from
+the paper's start in a loop-free maze; about 0: unrelated orders, e.g. random starts).
 
 Written into each store's attrs when it is finished (``sim.store.StoreWriter.finish``) and
 printed by ``rcnav explore``.
@@ -64,7 +69,32 @@ def exploration_figures(location: np.ndarray, pose: np.ndarray, contact: np.ndar
         if n else 0.0,
         "touches": float(touched.mean()) if n else 0.0,
         "effective_locations": float(np.exp(-(p * np.log(p)).sum())) if len(p) else 0.0,
+        "first_visits": first_visits(location),
     }
+
+
+def first_visits(location: np.ndarray) -> list[int]:
+    """The location ids (>= 0) in the order in which the trajectory first reaches them."""
+    location = np.asarray(location, np.int64)
+    ids, first = np.unique(location[location >= 0], return_index=True)
+    known = np.flatnonzero(location >= 0)
+    return ids[np.argsort(known[first], kind="stable")].tolist()
+
+
+def tour_agreement(tours: list[list[int]]) -> float | None:
+    """Mean over pairs of trajectories of the Kendall tau of their first-visit ranks, over the
+    locations both visited; None for fewer than two tours (or no pair sharing two locations)."""
+    from scipy.stats import kendalltau
+
+    taus = []
+    for i in range(len(tours)):
+        for j in range(i + 1, len(tours)):
+            rank_i = {loc: k for k, loc in enumerate(tours[i])}
+            rank_j = {loc: k for k, loc in enumerate(tours[j])}
+            common = [loc for loc in tours[i] if loc in rank_j]
+            if len(common) >= 2:
+                taus.append(kendalltau([rank_i[c] for c in common], [rank_j[c] for c in common]).statistic)
+    return float(np.mean(taus)) if taus else None
 
 
 def format_figures(f: dict) -> str:
@@ -78,7 +108,7 @@ def format_figures(f: dict) -> str:
 def store_figures(data) -> dict:
     """The figures written with a store (``sim.dataset.Dataset``), measured now for a store
     finished before they were written."""
-    if "exploration" in data.attrs:
+    if "exploration" in data.attrs and "first_visits" in data.attrs["exploration"]:
         return data.attrs["exploration"]
     missing = [k for k in ("location", "pose", "contact") if k not in data.arrays]
     if missing:

@@ -91,3 +91,28 @@ def test_wall_islands_tell_loops_apart():
     assert maze_spec("tree", perfect_maze(4, 4, 0)).wall_islands == 0
     assert maze_spec("ring", HAND_MAZES["ring"]).wall_islands == 1
     assert maze_spec("pillars", HAND_MAZES["pillars"]).wall_islands == 8
+
+
+def test_first_visits_and_tour_agreement():
+    from rcnav.sim.exploration import first_visits, tour_agreement
+
+    assert first_visits(np.array([-1, 3, 3, 1, -1, 3, 0, 1])) == [3, 1, 0]
+    assert tour_agreement([[0, 1, 2, 3], [0, 1, 2, 3]]) == 1.0
+    assert tour_agreement([[0, 1, 2, 3], [3, 2, 1, 0]]) == -1.0
+    assert tour_agreement([[0, 1, 2], [5, 1, 2]]) == 1.0             # over the locations both visited
+    assert tour_agreement([[0, 1, 2]]) is None
+
+
+@pytest.mark.slow
+def test_random_starts_make_the_tours_differ(worlds):
+    # From the paper's start every seed tours a loop-free maze in the same order (the wall
+    # follower); from random starts (sim.start) the orders are nearly unrelated.
+    from rcnav.sim.backend_c import rollout_c_batch
+    from rcnav.sim.exploration import first_visits, tour_agreement
+
+    world, agreement = worlds("maze64"), {}
+    for start in ("paper", "random"):
+        config = RolloutConfig(world="maze64", steps=20_000, chunk_steps=20_000, start=start, full_rate=False)
+        (chunk,) = list(rollout_c_batch(world, config, 3))
+        agreement[start] = tour_agreement([first_visits(chunk.resampled["location"][b]) for b in range(3)])
+    assert agreement["paper"] > 0.9 and agreement["random"] < 0.6, agreement
