@@ -146,7 +146,7 @@ def _host_devices() -> None:
 
 def cmd_train(args) -> int:
     _host_devices()
-    from rcnav.analysis.train import TrainConfig, load_task_data, train, write_results
+    from rcnav.analysis.train import TrainConfig, load_trajectories, store_paths, train, write_results
 
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.overwrite:
@@ -155,13 +155,14 @@ def cmd_train(args) -> int:
     config = TrainConfig(**{f: getattr(args, f) for f in fields if hasattr(args, f)}).validate()
     from tqdm import tqdm
 
-    data = load_task_data(args.data, config.task)
+    data = load_trajectories(args.data, config.task, getattr(args, "trajectory_washout", None))
+    stores = [str(p) for p in store_paths(args.data)]
     n = len(data.classes)
     passes = 1 if n <= config.chunk or config.readout == "nested" else 2
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
         result = train(data, config, progress=bar.update)
-    summary = write_results(out, args.data, config, result)
+    summary = write_results(out, stores[0] if len(stores) == 1 else stores, config, result)
     nested = config.readout == "nested"
     for row in summary:
         point = ", ".join(f"{k}={row[k]:g}" for k in ("spectral_radius", "input_scaling", "leak_rate",
@@ -312,7 +313,12 @@ def parser() -> argparse.ArgumentParser:
     # options left out keep TrainConfig's defaults (the paper's configuration)
     t = sub.add_parser("train", help="cross-validate reservoirs on a store (events or location)",
                        argument_default=argparse.SUPPRESS)
-    t.add_argument("--data", required=True, help="a store with resampled inputs and labels")
+    t.add_argument("--data", nargs="+", required=True,
+                   help="a store with resampled inputs and labels, or several (stores, folders of stores, "
+                        "globs): one trajectory each, the reservoir restarted at each, folds of whole trajectories")
+    t.add_argument("--trajectory-washout", dest="trajectory_washout", type=_nonneg_int,
+                   help="samples at the start of each store left out of fits and scores (default 0 for one "
+                        "store, 20 for several)")
     t.add_argument("--task", choices=values(Task), required=True)
     t.add_argument("--seeds", type=_positive_int, help="random reservoirs (default 30)")
     t.add_argument("--folds", type=int, help="contiguous cross-validation folds, >= 2 (default 3)")

@@ -124,6 +124,63 @@ class TaskData(NamedTuple):
     classes: np.ndarray    # (T,) int, -1 = unknown
     n_classes: int
     reject: bool           # events: class 0 is "no event"
+    starts: tuple = (0,)   # the sample at which each trajectory starts (several stores)
+
+
+def store_paths(data) -> list[Path]:
+    """The stores ``--data`` names: a store, a folder of stores, a glob, or a list of these."""
+    import glob
+
+    items = [data] if isinstance(data, (str, Path)) else list(data)
+    out: list[Path] = []
+    for item in items:
+        text = str(item)
+        if any(ch in text for ch in "*?["):
+            matched = sorted(glob.glob(text))
+            if not matched:
+                raise TrainError(f"--data {text!r}: matches no store")
+            out += [Path(m) for m in matched]
+        elif Path(text).is_dir() and not (Path(text) / "zarr.json").exists():
+            inside = sorted(p for p in Path(text).iterdir() if (p / "zarr.json").exists())
+            if not inside:
+                raise TrainError(f"--data {text!r}: a folder that holds no store")
+            out += inside
+        else:
+            out.append(Path(text))
+    return out
+
+
+TRAJECTORY_WASHOUT = 20   # samples at the start of each of several trajectories left out (2 s of travel x 10)
+
+
+def load_trajectories(data, task: str, washout: int | None = None) -> TaskData:
+    """The stores ``data`` names (``store_paths``), each a trajectory, concatenated: the
+    reservoir starts from the zero state at each one (``TaskData.starts``), and the labels
+    of its first ``washout`` samples are unknown (-1: left out of every fit and score;
+    default 0 for one store, as the paper, and ``TRAJECTORY_WASHOUT`` for several, where
+    the reservoir's transient from the zero state would otherwise recur at every start).
+    The stores must share the world's classes."""
+    paths = store_paths(data)
+    if washout is None:
+        washout = 0 if len(paths) == 1 else TRAJECTORY_WASHOUT
+    if not isinstance(washout, int) or isinstance(washout, bool) or washout < 0:
+        raise TrainError(f"washout = {washout!r}: must be an integer >= 0 (samples)")
+    parts = [load_task_data(p, task) for p in paths]
+    for p, part in zip(paths[1:], parts[1:]):
+        if part.n_classes != parts[0].n_classes or part.inputs.shape[1] != parts[0].inputs.shape[1]:
+            raise TrainError(f"store {str(p)!r}: {part.n_classes} classes and {part.inputs.shape[1]} inputs; "
+                             f"{str(paths[0])!r} has {parts[0].n_classes} and {parts[0].inputs.shape[1]}: "
+                             "stores of one training must come from one world")
+    starts = tuple(int(x) for x in np.cumsum([0] + [len(q.classes) for q in parts[:-1]]))
+    classes = []
+    for p, part in zip(paths, parts):
+        if len(part.classes) <= washout:
+            raise TrainError(f"store {str(p)!r}: {len(part.classes)} samples, none left after a washout of {washout}")
+        c = part.classes.copy()
+        c[:washout] = -1
+        classes.append(c)
+    return TaskData(np.concatenate([q.inputs for q in parts]), np.concatenate(classes), parts[0].n_classes,
+                    parts[0].reject, starts)
 
 
 def load_task_data(store: str | Path, task: str) -> TaskData:
@@ -196,7 +253,10 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
     from rcnav.reservoir.nested import nested_cross_validate, paper_predictions, selected_predictions
 
     config.validate()
-    inputs, classes, n_classes, reject = data
+    inputs, classes, n_classes, reject, starts = data
+    if len(starts) > 1 and config.readout == "paper":
+        raise TrainError("readout = 'paper' trains one store; with several (trajectories) use the default "
+                         "'nested', whose results hold the paper's readout beside the selected one")
     arch, grid = config.architecture(), config.grid()
     reservoirs = R.make_reservoirs(jax.random.PRNGKey(config.key), config.seeds, inputs.shape[1], arch)
     task = R.Task(n_classes, reject)
@@ -211,17 +271,17 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
             paper, selection, paper_predicted = None, None, None
         else:
             result = nested_cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
-                                           config.nested_readout())
+                                           config.nested_readout(), starts=starts)
             if progress:
                 progress(len(classes))
             confusion, paper = result.confusion, result.paper_confusion
             picked = result._replace(readouts=result.readouts[:, :prediction_seeds],
                                      chosen=result.chosen[:, :prediction_seeds],
                                      paper_readouts=result.paper_readouts[:, :prediction_seeds])
-            outputs, predicted = selected_predictions(picked, first, point, inputs, task)
+            outputs, predicted = selected_predictions(picked, first, point, inputs, task, starts=starts)
             if reject:
                 outputs = outputs[..., 1:]          # one output per event, as the paper's readout
-            _, paper_predicted = paper_predictions(picked, first, point, inputs, task)
+            _, paper_predicted = paper_predictions(picked, first, point, inputs, task, starts=starts)
             selection = selection_rows(grid, result)
     except R.ReservoirConfigError as exc:
         raise TrainError(str(exc)) from None

@@ -106,13 +106,14 @@ def open_dataset(path, group: Literal["resampled", "full"] = "resampled"):
     return opened(path, group)
 
 
-def _task_data(data, task: Task, n_classes: int | None):
-    from rcnav.analysis.train import TASKS, TaskData, TrainError, load_task_data
+def _task_data(data, task: Task, n_classes: int | None, washout: int | None):
+    from rcnav.analysis.train import TASKS, TaskData, TrainError, load_trajectories
 
     if isinstance(data, TaskData):
         return data
-    if isinstance(data, (str, Path)):
-        return load_task_data(data, task)
+    if isinstance(data, (str, Path)) or (isinstance(data, (list, tuple)) and data
+                                         and all(isinstance(d, (str, Path)) for d in data)):
+        return load_trajectories(data, task, washout)
     if task not in TASKS:
         raise TrainError(f"task = {task!r}: must be one of {', '.join(TASKS)}")
     inputs, classes = data
@@ -123,8 +124,12 @@ def _task_data(data, task: Task, n_classes: int | None):
     return TaskData(inputs, classes, n, task == "events")
 
 
-def train(data, task: Task = "location", *, n_classes: int | None = None, progress: bool = False, **config):
-    """Cross-validates reservoirs on a store (a path) or on arrays ``(inputs, classes)``,
+def train(data, task: Task = "location", *, n_classes: int | None = None, progress: bool = False,
+          trajectory_washout: int | None = None, **config):
+    """Cross-validates reservoirs on a store (a path), several stores (a list of paths, a
+    folder or a glob: one trajectory each, the reservoir restarted from zero at each, the
+    first ``trajectory_washout`` samples of each left out, the folds made of whole
+    trajectories when there are enough) or on arrays ``(inputs, classes)``,
     as ``rcnav train`` does: by default 30 reservoirs of the paper's hyperparameters with
     the nested-CV readout (``readout="paper"`` for the paper's exact method). Other keywords
     are ``TrainConfig`` fields (``seeds``, ``folds``, ``neurons``, ``spectral_radius``, ...).
@@ -141,7 +146,7 @@ def train(data, task: Task = "location", *, n_classes: int | None = None, progre
     if progress:
         from tqdm import tqdm
         bar = tqdm(unit="sample", desc="reservoirs").update
-    return run(_task_data(data, task, n_classes), cfg, progress=bar)
+    return run(_task_data(data, task, n_classes, trajectory_washout), cfg, progress=bar)
 
 
 def reproduce(out, scale=None, *, trajectories: int = 1, seeds: int | None = None, key: int = 0,

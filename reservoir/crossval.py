@@ -261,12 +261,12 @@ def fit_readouts(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarr
 
 
 @partial(jax.jit, static_argnames=("task", "vectorize"))
-def _predict(res, hyper, u, readouts, task, vectorize):
+def _predict(res, hyper, u, readouts, resets, task, vectorize):
     from .readout import winner_take_all
 
     def one(rw):
         r, w = rw
-        states, _ = harvest(r, hyper, u)
+        states, _ = harvest(r, hyper, u, resets=resets)
         z = jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
         out = z @ w
         return out.astype(jnp.float32), winner_take_all(out, task)
@@ -274,25 +274,30 @@ def _predict(res, hyper, u, readouts, task, vectorize):
 
 
 def predict(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, readouts: np.ndarray,
-            task: Task) -> tuple[np.ndarray, np.ndarray]:
+            task: Task, starts: tuple[int, ...] = (0,)) -> tuple[np.ndarray, np.ndarray]:
     """Outputs (S, T, n_outputs) and winner-take-all classes (S, T) of S reservoirs, each with
-    its readout (S, N + 1, n_outputs), driven from the zero state by ``inputs``."""
+    its readout (S, N + 1, n_outputs), driven from the zero state by ``inputs`` (and again at
+    each trajectory start in ``starts``)."""
+    from .nested import resets_of
+
     h = _point(hyper)
     with jax.enable_x64(True):
-        out, cls = _predict(reservoirs, h, jnp.asarray(inputs, jnp.float32), jnp.asarray(readouts), task,
-                            default_vectorize())
+        out, cls = _predict(reservoirs, h, jnp.asarray(inputs, jnp.float32), jnp.asarray(readouts),
+                            resets_of(len(inputs), starts), task, default_vectorize())
     return np.asarray(out), np.asarray(cls)
 
 
 def cv_predictions(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, readouts: np.ndarray,
-                     task: Task, n_folds: int) -> tuple[np.ndarray, np.ndarray]:
+                     task: Task, n_folds: int, starts: tuple[int, ...] = (0,), bounds: list[int] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """Cross-validated outputs and classes (S, T, ...): each sample scored by the readout of
     its own fold (trained without it); ``readouts`` (S, k, N + 1, n_outputs) from
-    :func:`cross_validate` at this hyperparameter point."""
-    bounds = fold_bounds(len(inputs), n_folds)
+    :func:`cross_validate` at this hyperparameter point; ``bounds``: the folds (default
+    contiguous and equal), ``starts``: the trajectories (``predict``)."""
+    bounds = fold_bounds(len(inputs), n_folds) if bounds is None else bounds
     outs, classes = [], []
     for k in range(n_folds):
-        out, cls = predict(reservoirs, hyper, inputs, readouts[:, k], task)
+        out, cls = predict(reservoirs, hyper, inputs, readouts[:, k], task, starts)
         outs.append(out[:, bounds[k]:bounds[k + 1]])
         classes.append(cls[:, bounds[k]:bounds[k + 1]])
     return np.concatenate(outs, axis=1), np.concatenate(classes, axis=1)

@@ -132,6 +132,11 @@ class Layout(NamedTuple):
     def n_blocks(self) -> int:
         return len(self.fold)
 
+    def bounds(self) -> list[int]:
+        """Start of each outer fold, and the sequence length."""
+        return [self.starts[j] for j in range(self.n_blocks) if j == 0 or self.fold[j] != self.fold[j - 1]] \
+            + [self.starts[-1]]
+
     def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(paper (k, B, 2), outer (k, B, 2), inner (I, B, 2)) 0/1 weights of the [head, body]
         sums of each sub-block in each split's training set."""
@@ -147,10 +152,35 @@ class Layout(NamedTuple):
         return paper, outer, inner
 
 
-def make_layout(n: int, n_folds: int, inner_folds: int, washout: int) -> Layout:
-    """Sub-blocks of ``n`` samples for ``n_folds`` outer folds and at least ``inner_folds``
-    inner folds per outer fold."""
-    bounds = fold_bounds(n, n_folds)
+def grouped_bounds(n: int, n_folds: int, starts: tuple[int, ...] = (0,)) -> list[int]:
+    """Outer fold bounds of ``n`` samples made of trajectories starting at ``starts``: with at
+    least ``n_folds`` trajectories each fold holds whole ones (the trajectory boundaries
+    nearest to equal folds), otherwise contiguous folds of samples (``fold_bounds``)."""
+    starts = sorted(set(int(s) for s in starts) | {0})
+    if len(starts) < n_folds:
+        return fold_bounds(n, n_folds)
+    edges = np.array(starts[1:] + [n])
+    bounds = [0]
+    for k in range(1, n_folds):
+        # the nearest trajectory end to k n / folds that leaves a trajectory for each later fold
+        allowed = edges[(edges > bounds[-1]) & (np.arange(len(edges)) < len(edges) - (n_folds - k))]
+        bounds.append(int(allowed[np.argmin(np.abs(allowed - k * n / n_folds))]))
+    return bounds + [n]
+
+
+def resets_of(n: int, starts: tuple[int, ...]) -> jax.Array | None:
+    """(n,) bool, true where a trajectory starts (``harvest``'s ``resets``); None for one."""
+    if set(int(s) for s in starts) <= {0}:
+        return None
+    out = np.zeros(n, bool)
+    out[np.asarray(starts, np.int64)] = True
+    return jnp.asarray(out)
+
+
+def make_layout(n: int, n_folds: int, inner_folds: int, washout: int, bounds: list[int] | None = None) -> Layout:
+    """Sub-blocks of ``n`` samples for ``n_folds`` outer folds (``bounds``, by default
+    contiguous and equal) and at least ``inner_folds`` inner folds per outer fold."""
+    bounds = fold_bounds(n, n_folds) if bounds is None else bounds
     per_fold = -(-inner_folds // (n_folds - 1))
     starts, fold = [], []
     for k in range(n_folds):
@@ -185,9 +215,9 @@ def _paper_cross(stats: FoldStatistics, task: Task) -> jax.Array:
     return stats.gram[..., :, -1:] * q[..., None, :] + stats.positives[..., cols] * (p - q)[..., None, :]
 
 
-def _one(res, hyper, u, classes, *, layout: Layout, task: Task, readout: Readout, vectorize: bool):
+def _one(res, hyper, u, classes, resets, *, layout: Layout, task: Task, readout: Readout, vectorize: bool):
     """Everything for one (grid point, reservoir): both readouts' confusion counts."""
-    states, _ = harvest(res, hyper, u)
+    states, _ = harvest(res, hyper, u, resets=resets)
     all_classes = Task(task.n_classes, reject=False)         # indicators over every class
     starts, w = layout.starts, layout.washout
     blocks = [(states[a:b], classes[a:b]) for a, b in zip(starts[:-1], starts[1:])]
@@ -266,14 +296,14 @@ class NestedResult(NamedTuple):
 def _program(mesh, layout: Layout, task: Task, readout: Readout, vectorize: bool):
     fn = partial(_one, layout=layout, task=task, readout=readout, vectorize=vectorize)
 
-    def batch(res, grid, u, classes):
+    def batch(res, grid, u, classes, resets):
         # grid points one after another: vmapped, the inner fits of every point would be in
         # memory at once (points x seeds x inner splits x ridges x (N + 1)^2 float64)
-        return _each(lambda h: _each(lambda r: fn(r, h, u, classes), res, vectorize), grid, False)
+        return _each(lambda h: _each(lambda r: fn(r, h, u, classes, resets), res, vectorize), grid, False)
 
     s, r, hs = jax.sharding.PartitionSpec("seeds"), jax.sharding.PartitionSpec(), \
         jax.sharding.PartitionSpec(None, "seeds")
-    return jax.jit(jax.shard_map(batch, mesh=mesh, in_specs=(s, r, r, r), out_specs=(hs,) * 7,
+    return jax.jit(jax.shard_map(batch, mesh=mesh, in_specs=(s, r, r, r, r), out_specs=(hs,) * 7,
                                  check_vma=False))
 
 
@@ -308,7 +338,7 @@ def _expand(grid: Hyperparameters, readout: Readout) -> tuple[Hyperparameters, l
 
 def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
                           classes: np.ndarray, task: Task, n_folds: int, readout: Readout = Readout(),
-                          vectorize: bool | None = None) -> NestedResult:
+                          vectorize: bool | None = None, starts: tuple[int, ...] = (0,)) -> NestedResult:
     """Cross-validates the paper's readout and the nested-selected one on one harvest.
 
     Args:
@@ -317,13 +347,17 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
         so do its input scaling and leak rate when ``readout`` gives candidates for them).
       inputs: (T, n_inputs); classes: (T,) int in [-1, n_classes), -1 = unknown (ignored).
       n_folds: outer folds; readout: the candidates and the inner layout.
+      starts: where each trajectory of a concatenation starts (its state starts from zero);
+        with at least ``n_folds`` trajectories the outer folds hold whole trajectories
+        (:func:`grouped_bounds`).
 
     The whole sequence is harvested at once (memory grows with T x neurons per reservoir
     in flight).
     """
     inputs, classes = check_inputs(reservoirs, inputs, classes, task)
     readout.validate(task)
-    layout = make_layout(len(classes), n_folds, readout.inner_folds, readout.washout)
+    bounds = grouped_bounds(len(classes), n_folds, starts)
+    layout = make_layout(len(classes), n_folds, readout.inner_folds, readout.washout, bounds)
     grid = as_grid(hyper)
     points, rows, own, res_candidates = _expand(grid, readout)
     mesh = seed_mesh()
@@ -331,7 +365,7 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     vectorize = default_vectorize() if vectorize is None else vectorize
     program = _program(mesh, layout, task, readout, vectorize)
     with jax.enable_x64(True):
-        out = program(reservoirs, points, jnp.asarray(inputs), jnp.asarray(classes))
+        out = program(reservoirs, points, jnp.asarray(inputs), jnp.asarray(classes), resets_of(len(classes), starts))
     paper_conf, conf, chosen, inner_err, inner_n, paper_w, sel_w = (np.asarray(x)[:, :n_seeds] for x in out)
     # per grid point, (seed, fold): the reservoir candidate whose chosen readout candidate has
     # the least pooled inner error (ties: the earlier candidate)
@@ -345,7 +379,7 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
 
     own = np.asarray(own)
     weights = reservoirs.w_unit.shape[-1] + 1
-    paper_train = len(classes) - max(np.diff(fold_bounds(len(classes), n_folds)))
+    paper_train = len(classes) - max(np.diff(bounds))
     chosen_h = gather(chosen)
     if not warn_underdetermined(paper_train, weights, np.asarray(grid.ridge)):
         chosen_ridges = np.asarray([c["ridge"] for c in readout.candidates(task)])[chosen_h]
@@ -366,12 +400,13 @@ def selected_point(result: NestedResult, hyper: Hyperparameters, point: int, see
 
 
 def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
-                         inputs: np.ndarray, task: Task, point: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                         inputs: np.ndarray, task: Task, point: int = 0, starts: tuple[int, ...] = (0,)
+                         ) -> tuple[np.ndarray, np.ndarray]:
     """Cross-validated outputs (S, T, n_classes) and classes (S, T) of the selected readout at
     grid point ``point``: each sample scored by its outer fold's readout and decision."""
     from .crossval import predict
 
-    bounds = fold_bounds(len(inputs), result.layout.n_folds)
+    bounds = result.layout.bounds()
     n_seeds = result.readouts.shape[1]
     outs, classes = [], []
     for k in range(result.layout.n_folds):
@@ -381,7 +416,8 @@ def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyp
             by_point.setdefault(selected_point(result, hyper, point, s, k), []).append(s)
         for h, seeds in by_point.items():
             picked = jax.tree.map(lambda x: x[np.asarray(seeds)], reservoirs)
-            out[seeds], _ = predict(picked, h, inputs, result.readouts[point, seeds, k], Task(task.n_classes, False))
+            out[seeds], _ = predict(picked, h, inputs, result.readouts[point, seeds, k], Task(task.n_classes, False),
+                                    starts)
         out = out[:, bounds[k]:bounds[k + 1]]
         picks = [result.candidates[int(i)] for i in result.chosen[point, :, k]]
         cls = np.stack([np.asarray(decide(o, p["decision"], p["threshold"], task)) for o, p in zip(out, picks)])
@@ -391,11 +427,13 @@ def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyp
 
 
 def paper_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
-                      inputs: np.ndarray, task: Task, point: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                      inputs: np.ndarray, task: Task, point: int = 0, starts: tuple[int, ...] = (0,)
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Cross-validated outputs (S, T, n_outputs) and classes (S, T) of the paper's readout."""
     from .crossval import cv_predictions
-    return cv_predictions(reservoirs, hyper, inputs, result.paper_readouts[point], task, result.layout.n_folds)
+    return cv_predictions(reservoirs, hyper, inputs, result.paper_readouts[point], task, result.layout.n_folds,
+                          starts, result.layout.bounds())
 
 
-__all__ = ["Readout", "NestedResult", "Layout", "decide", "make_layout", "nested_cross_validate",
+__all__ = ["Readout", "NestedResult", "Layout", "decide", "grouped_bounds", "make_layout", "nested_cross_validate",
            "selected_predictions", "selected_point", "paper_predictions"]

@@ -70,8 +70,13 @@ def recurrent_weights(res: Reservoir, hyper: Hyperparameters) -> jax.Array:
 
 
 def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
-            x0: jax.Array | None = None, unroll: int = 8) -> tuple[jax.Array, jax.Array]:
+            x0: jax.Array | None = None, unroll: int = 8, resets: jax.Array | None = None
+            ) -> tuple[jax.Array, jax.Array]:
     """States of the reservoir driven by ``inputs`` (T, n_inputs).
+
+    ``resets`` (T,) bool: where true, the sample starts a new trajectory and the previous
+    state is dropped (``x(t-1) = 0``), so that several trajectories concatenated harvest as
+    each one alone from the zero state.
 
     Returns:
       (states (T, N) float32, last state (N,)): pass the last state as ``x0`` of the next
@@ -90,5 +95,12 @@ def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
         x = (1.0 - a) * x + a * jnp.tanh(d + jnp.matmul(x, w_t, precision=HIGHEST))
         return x, x
 
-    last, states = jax.lax.scan(step, x0, drive, unroll=unroll)
+    if resets is None:
+        last, states = jax.lax.scan(step, x0, drive, unroll=unroll)
+    else:
+        def step_reset(x, xs):
+            d, reset = xs
+            return step(jnp.where(reset, 0.0, x), d)
+
+        last, states = jax.lax.scan(step_reset, x0, (drive, jnp.asarray(resets, bool)), unroll=unroll)
     return states, last

@@ -1,0 +1,82 @@
+"""Training on many trajectories (several stores): the reservoir restarts from zero at each
+(checked against a float64 NumPy loop), each trajectory's first samples are washed out, and
+the outer folds hold whole trajectories when there are enough."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+import pytest
+
+from rcnav import reservoir as R
+from rcnav.analysis.cli import main
+from rcnav.analysis.train import TrainConfig, TrainError, load_trajectories, train
+from rcnav.reservoir.nested import grouped_bounds
+from rcnav.sim.config import RolloutConfig
+from rcnav.sim.generate import generate_batch
+
+
+def numpy_harvest(res, hyper, u) -> np.ndarray:
+    """Eq. 1 in float64 from the zero state, one trajectory."""
+    w_in, w = np.asarray(res.w_in, np.float64), np.asarray(res.w_unit, np.float64) * hyper.spectral_radius
+    x, out = np.zeros(w.shape[0]), []
+    for t in range(len(u)):
+        pre = hyper.input_scaling * (w_in[:, :-1] @ u[t] + hyper.bias_input * w_in[:, -1]) + w @ x
+        x = (1 - hyper.leak_rate) * x + hyper.leak_rate * np.tanh(pre)
+        out.append(x)
+    return np.array(out)
+
+
+def test_resets_harvest_each_trajectory_from_zero():
+    rng = np.random.default_rng(0)
+    res = R.make_reservoir(jax.random.PRNGKey(1), 4, R.Architecture(n_neurons=40))
+    hyper = R.Hyperparameters()
+    parts = [rng.random((n, 4)).astype(np.float32) for n in (30, 17, 25)]
+    starts = np.cumsum([0, 30, 17])
+    resets = np.zeros(72, bool)
+    resets[starts] = True
+    states, _ = R.harvest(res, hyper, np.concatenate(parts), resets=resets)
+    want = np.concatenate([numpy_harvest(res, hyper, p.astype(np.float64)) for p in parts])
+    np.testing.assert_allclose(np.asarray(states), want, atol=2e-5)
+    plain, _ = R.harvest(res, hyper, np.concatenate(parts))         # without: the state runs on
+    assert np.abs(np.asarray(plain)[30] - want[30]).max() > 1e-3
+
+
+def test_grouped_folds_never_split_a_trajectory():
+    starts = (0, 100, 180, 300, 390, 500)
+    bounds = grouped_bounds(600, 3, starts)
+    assert bounds[0] == 0 and bounds[-1] == 600 and set(bounds[1:-1]) <= set(starts)
+    assert bounds == [0, 180, 390, 600]                              # nearest to 200 and 400
+    assert grouped_bounds(600, 3, (0, 300)) == [0, 200, 400, 600]    # fewer trajectories than folds
+    assert grouped_bounds(600, 3, (0, 580, 590)) == [0, 580, 590, 600]   # one trajectory per fold at least
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    out = tmp_path_factory.mktemp("trajectories")
+    config = RolloutConfig(world="corridor_blink", steps=24_000, chunk_steps=6_000, seed=0, start="random",
+                           full_rate=False)
+    return generate_batch(config, out, 4, backend="c", progress=False)
+
+
+def test_several_stores_train_as_their_concatenation_restarted(stores):
+    data = load_trajectories(stores, "events")
+    assert data.starts == (0, 240, 480, 720) and len(data.classes) == 960
+    assert all((data.classes[s:s + 20] == -1).all() for s in data.starts)     # the default washout
+    assert (data.classes[20:240] >= 0).all()
+    config = TrainConfig(task="events", seeds=2, neurons=30, folds=4)
+    result = train(data, config)
+    assert result.selection and result.confusion.shape[:3] == (1, 2, 4)
+    # each fold is one whole trajectory: its test samples are that trajectory's labelled ones
+    tested = result.confusion[0, 0, :, 1].sum(axis=(-2, -1))
+    assert tested.tolist() == [220] * 4
+
+
+def test_train_cli_takes_a_folder_of_stores(stores, tmp_path, capsys):
+    assert main(["train", "--data", str(stores[0].parent), "--task", "events", "--seeds", "2", "--neurons", "30",
+                 "--folds", "4", "--out", str(tmp_path / "t"), "--quiet"]) == 0
+    assert "test error" in capsys.readouterr().out
+    with pytest.raises(TrainError, match="washout = -1"):
+        load_trajectories(stores, "events", -1)
+    with pytest.raises(TrainError, match="matches no store"):
+        load_trajectories([str(tmp_path / "none*.zarr")], "events")
