@@ -155,14 +155,23 @@ def cmd_train(args) -> int:
     config = TrainConfig(**{f: getattr(args, f) for f in fields if hasattr(args, f)}).validate()
     from tqdm import tqdm
 
-    data = load_trajectories(args.data, config.task, getattr(args, "trajectory_washout", None))
     stores = [str(p) for p in store_paths(args.data)]
+    held = getattr(args, "held_out", 0)
+    if held and not 0 < held < len(stores):
+        raise UserError(f"--held-out {held}: must leave at least one of the {len(stores)} stores to train on")
+    washout = getattr(args, "trajectory_washout", None)
+    if washout is None and len(stores) > 1:
+        from rcnav.analysis.train import TRAJECTORY_WASHOUT
+        washout = TRAJECTORY_WASHOUT
+    data = load_trajectories(stores[:len(stores) - held], config.task, washout)
+    held_out = load_trajectories(stores[len(stores) - held:], config.task, washout) if held else None
     n = len(data.classes)
     passes = 1 if n <= config.chunk or config.readout == "nested" else 2
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
-        result = train(data, config, progress=bar.update)
-    summary = write_results(out, stores[0] if len(stores) == 1 else stores, config, result)
+        result = train(data, config, progress=bar.update, held_out=held_out)
+    summary = write_results(out, stores[0] if len(stores) == 1 else stores[:len(stores) - held], config, result,
+                            stores[len(stores) - held:] if held else None)
     nested = config.readout == "nested"
     for row in summary:
         point = ", ".join(f"{k}={row[k]:g}" for k in ("spectral_radius", "input_scaling", "leak_rate",
@@ -174,6 +183,10 @@ def cmd_train(args) -> int:
             print(f"{' ' * len(point)}  paper's readout:   train error {row['paper_train_error_mean']:.4f} +- "
                   f"{row['paper_train_error_std']:.4f}, test error {row['paper_test_error_mean']:.4f} +- "
                   f"{row['paper_test_error_std']:.4f}")
+    if held_out is not None:
+        sel, pap = result.held_out_error("selected"), result.held_out_error("paper")
+        print(f"held-out trajectories ({held}): selected readout test error {sel.mean():.4f} +- {sel.std():.4f}, "
+              f"paper's readout {pap.mean():.4f} +- {pap.std():.4f}")
     if nested:
         ridges = sorted({r["ridge"] for r in result.selection})
         scalings = sorted({r["input_scaling"] for r in result.selection})
@@ -316,6 +329,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--data", nargs="+", required=True,
                    help="a store with resampled inputs and labels, or several (stores, folders of stores, "
                         "globs): one trajectory each, the reservoir restarted at each, folds of whole trajectories")
+    t.add_argument("--held-out", dest="held_out", type=_nonneg_int,
+                   help="the last K stores of --data are held out: never fitted nor used to choose, each "
+                        "fold's models score them apart (default 0)")
     t.add_argument("--trajectory-washout", dest="trajectory_washout", type=_nonneg_int,
                    help="samples at the start of each store left out of fits and scores (default 0 for one "
                         "store, 20 for several)")

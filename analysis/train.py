@@ -140,13 +140,12 @@ def store_paths(data) -> list[Path]:
             if not matched:
                 raise TrainError(f"--data {text!r}: matches no store")
             out += [Path(m) for m in matched]
-        elif Path(text).is_dir() and not (Path(text) / "zarr.json").exists():
-            inside = sorted(p for p in Path(text).iterdir() if (p / "zarr.json").exists())
-            if not inside:
-                raise TrainError(f"--data {text!r}: a folder that holds no store")
-            out += inside
         else:
-            out.append(Path(text))
+            path = Path(text)
+            # a folder of stores (a batch); anything else is one store, checked when opened
+            inside = sorted(p for p in path.iterdir() if (p / "zarr.json").exists()) \
+                if path.is_dir() and not (path / "zarr.json").exists() else []
+            out += inside or [path]
     return out
 
 
@@ -220,6 +219,17 @@ class TrainResult(NamedTuple):
     reject: bool
     predictions: dict             # cross-validated outputs and classes at grid point 0
     paper_predicted: np.ndarray | None = None   # nested: the paper readout's classes, (P, T)
+    # held-out trajectories (``train(held_out=...)``): readout -> (S, k, C, C) counts of each
+    # outer fold's model on trajectories no fit saw ("selected", "paper"), grid point 0
+    held_out: dict | None = None
+
+    def held_out_error(self, readout: str = "selected") -> np.ndarray | None:
+        """(seeds,) error on the held-out trajectories, mean over the outer folds' models."""
+        from rcnav.reservoir.metrics import error_rate
+
+        if self.held_out is None:
+            return None
+        return np.nanmean(error_rate(self.held_out[readout]), axis=1)
 
     def error(self, split: str = "test", readout: str = "reported") -> np.ndarray:
         """(grid points, seeds) error pooled over the folds; ``readout="paper"``: the paper's
@@ -240,12 +250,15 @@ class TrainResult(NamedTuple):
         return self.error("train")
 
 
-def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: int = 1) -> TrainResult:
+def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: int = 1,
+          held_out: TaskData | None = None) -> TrainResult:
     """Cross-validates ``config.seeds`` reservoirs with the configured readout.
 
     The one training path of ``rcnav train``, ``rcnav reproduce`` and the Python API.
     ``prediction_seeds``: reservoirs whose per-sample cross-validated predictions are kept
     (``predicted`` (P, T), ``outputs`` (P, T, n); P = 1 keeps seed 0's as (T,), (T, n)).
+    ``held_out``: trajectories scored apart (nested readout): each outer fold's models, fitted
+    and chosen on ``data`` alone, predict them (``TrainResult.held_out``).
     """
     import jax
 
@@ -283,11 +296,32 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
                 outputs = outputs[..., 1:]          # one output per event, as the paper's readout
             _, paper_predicted = paper_predictions(picked, first, point, inputs, task, starts=starts)
             selection = selection_rows(grid, result)
+            if held_out is not None:
+                held = _held_out_confusion(result, reservoirs, point, held_out, task)
     except R.ReservoirConfigError as exc:
         raise TrainError(str(exc)) from None
     predictions = {"classes": classes, "predicted": predicted[0] if prediction_seeds == 1 else predicted,
                    "outputs": outputs[0] if prediction_seeds == 1 else outputs, "task": np.array(config.task)}
-    return TrainResult(grid, confusion, paper, selection, reject, predictions, paper_predicted)
+    return TrainResult(grid, confusion, paper, selection, reject, predictions, paper_predicted,
+                       held if held_out is not None else None)
+
+
+def _held_out_confusion(result, reservoirs, point, held_out: TaskData, task) -> dict:
+    """(S, k, C, C) confusion counts of each outer fold's selected and paper readouts on the
+    held-out trajectories (their known samples)."""
+    from rcnav.reservoir.nested import held_out_predictions
+
+    if held_out.n_classes != task.n_classes or held_out.inputs.shape[1] != reservoirs.w_in.shape[-1] - 1:
+        raise TrainError(f"held-out stores: {held_out.n_classes} classes and {held_out.inputs.shape[1]} inputs; "
+                         f"the training stores have {task.n_classes} and {reservoirs.w_in.shape[-1] - 1}")
+    selected, paper = held_out_predictions(result, reservoirs, point, held_out.inputs, task, starts=held_out.starts)
+    known, c = held_out.classes >= 0, task.n_classes
+    out = {}
+    for name, predicted in (("selected", selected), ("paper", paper)):
+        cells = held_out.classes[known][None, None, :] * c + predicted[:, :, known]          # (k, S, T)
+        counts = np.apply_along_axis(lambda x: np.bincount(x, minlength=c * c), -1, cells)
+        out[name] = counts.reshape(counts.shape[:2] + (c, c)).transpose(1, 0, 2, 3)        # (S, k, C, C)
+    return out
 
 
 def selection_rows(grid, result) -> list[dict]:
@@ -360,7 +394,7 @@ def _write_atomic(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def write_results(out: str | Path, store, config: TrainConfig, result: TrainResult) -> list[dict]:
+def write_results(out: str | Path, store, config: TrainConfig, result: TrainResult, held_out=None) -> list[dict]:
     """Writes the files listed in the module docstring; returns the summary rows (with the
     paper readout's figures as ``paper_*`` columns when the readout is nested)."""
     out = Path(out)
@@ -373,11 +407,17 @@ def write_results(out: str | Path, store, config: TrainConfig, result: TrainResu
         _write_atomic(out / "selection.csv", csv_text(result.selection).encode())
     _write_atomic(out / "errors.csv", csv_text(rows).encode())
     _write_atomic(out / "summary.csv", csv_text(summary).encode())
-    meta = {"store": str(store), "config": dataclasses.asdict(config), "summary": summary,
-            "selection": result.selection}
+    meta = {"store": str(store) if isinstance(store, (str, Path)) else [str(p) for p in store],
+            "config": dataclasses.asdict(config), "summary": summary, "selection": result.selection}
+    if result.held_out is not None:
+        meta["held_out"] = {"stores": [str(p) for p in held_out or []],
+                            **{f"{r}_test_error_{m}": float(getattr(np, m)(result.held_out_error(r)))
+                               for r in ("selected", "paper") for m in ("mean", "std")}}
     _write_atomic(out / "summary.json", json.dumps(meta, indent=1).encode())
     buf = io.BytesIO()
     extra = {} if result.paper_confusion is None else {"paper_confusion": result.paper_confusion}
+    if result.held_out is not None:
+        extra.update({f"held_out_{r}_confusion": v for r, v in result.held_out.items()})
     np.savez_compressed(buf, confusion=result.confusion, **extra)
     _write_atomic(out / "confusion.npz", buf.getvalue())
     buf = io.BytesIO()

@@ -125,11 +125,13 @@ def _task_data(data, task: Task, n_classes: int | None, washout: int | None):
 
 
 def train(data, task: Task = "location", *, n_classes: int | None = None, progress: bool = False,
-          trajectory_washout: int | None = None, **config):
+          trajectory_washout: int | None = None, held_out=None, **config):
     """Cross-validates reservoirs on a store (a path), several stores (a list of paths, a
     folder or a glob: one trajectory each, the reservoir restarted from zero at each, the
     first ``trajectory_washout`` samples of each left out, the folds made of whole
-    trajectories when there are enough) or on arrays ``(inputs, classes)``,
+    trajectories when there are enough) or on arrays ``(inputs, classes)``; ``held_out``
+    (stores, in the same forms) are scored apart by each fold's models
+    (``TrainResult.held_out_error()``),
     as ``rcnav train`` does: by default 30 reservoirs of the paper's hyperparameters with
     the nested-CV readout (``readout="paper"`` for the paper's exact method). Other keywords
     are ``TrainConfig`` fields (``seeds``, ``folds``, ``neurons``, ``spectral_radius``, ...).
@@ -146,7 +148,12 @@ def train(data, task: Task = "location", *, n_classes: int | None = None, progre
     if progress:
         from tqdm import tqdm
         bar = tqdm(unit="sample", desc="reservoirs").update
-    return run(_task_data(data, task, n_classes, trajectory_washout), cfg, progress=bar)
+    if trajectory_washout is None and held_out is not None:    # several trajectories: one washout for all
+        from rcnav.analysis.train import TRAJECTORY_WASHOUT
+        trajectory_washout = TRAJECTORY_WASHOUT
+    data = _task_data(data, task, n_classes, trajectory_washout)
+    held_out = None if held_out is None else _task_data(held_out, task, n_classes, trajectory_washout)
+    return run(data, cfg, progress=bar, held_out=held_out)
 
 
 def reproduce(out, scale=None, *, trajectories: int = 1, seeds: int | None = None, key: int = 0,

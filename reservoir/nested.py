@@ -426,6 +426,32 @@ def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyp
     return np.concatenate(outs, axis=1), np.concatenate(classes, axis=1)
 
 
+def held_out_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
+                         inputs: np.ndarray, task: Task, point: int = 0, starts: tuple[int, ...] = (0,)
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Classes (k, S, T) that each outer fold's selected readout (with its hyperparameters and
+    decision) and each outer fold's paper readout give on other trajectories ``inputs``,
+    never seen by any fit: (selected, paper)."""
+    from .crossval import predict
+
+    n_folds, n_seeds = result.layout.n_folds, result.readouts.shape[1]
+    selected = np.zeros((n_folds, n_seeds, len(inputs)), np.int64)
+    paper = np.zeros_like(selected)
+    base = Hyperparameters(*(float(np.asarray(v)[point]) for v in as_grid(hyper)))
+    for k in range(n_folds):
+        by_point: dict = {}
+        for s in range(n_seeds):
+            by_point.setdefault(selected_point(result, hyper, point, s, k), []).append(s)
+        for h, seeds in by_point.items():
+            picked = jax.tree.map(lambda x: x[np.asarray(seeds)], reservoirs)
+            out, _ = predict(picked, h, inputs, result.readouts[point, seeds, k], Task(task.n_classes, False), starts)
+            for i, s in enumerate(seeds):
+                pick = result.candidates[int(result.chosen[point, s, k])]
+                selected[k, s] = np.asarray(decide(out[i], pick["decision"], pick["threshold"], task))
+        _, paper[k] = predict(reservoirs, base, inputs, result.paper_readouts[point, :, k], task, starts)
+    return selected, paper
+
+
 def paper_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
                       inputs: np.ndarray, task: Task, point: int = 0, starts: tuple[int, ...] = (0,)
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -436,4 +462,4 @@ def paper_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperp
 
 
 __all__ = ["Readout", "NestedResult", "Layout", "decide", "grouped_bounds", "make_layout", "nested_cross_validate",
-           "selected_predictions", "selected_point", "paper_predictions"]
+           "selected_predictions", "selected_point", "paper_predictions", "held_out_predictions"]

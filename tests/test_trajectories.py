@@ -76,7 +76,36 @@ def test_train_cli_takes_a_folder_of_stores(stores, tmp_path, capsys):
     assert main(["train", "--data", str(stores[0].parent), "--task", "events", "--seeds", "2", "--neurons", "30",
                  "--folds", "4", "--out", str(tmp_path / "t"), "--quiet"]) == 0
     assert "test error" in capsys.readouterr().out
+    assert main(["train", "--data", *map(str, stores), "--held-out", "1", "--task", "events", "--seeds", "2",
+                 "--neurons", "30", "--folds", "3", "--out", str(tmp_path / "h"), "--quiet"]) == 0
+    assert "held-out trajectories (1): selected readout test error" in capsys.readouterr().out
+    assert main(["train", "--data", *map(str, stores), "--held-out", "4", "--task", "events",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "--held-out 4: must leave at least one" in capsys.readouterr().err
     with pytest.raises(TrainError, match="washout = -1"):
         load_trajectories(stores, "events", -1)
     with pytest.raises(TrainError, match="matches no store"):
         load_trajectories([str(tmp_path / "none*.zarr")], "events")
+
+
+def test_held_out_trajectories_never_enter_a_fit(stores):
+    config = TrainConfig(task="events", seeds=2, neurons=30, folds=3)
+    data = load_trajectories(stores[:3], "events")
+    held = load_trajectories(stores[3:], "events", 20)
+    result = train(data, config, held_out=held)
+    # planted signal: held-out labels scrambled change nothing of the fits and choices ...
+    rng = np.random.default_rng(0)
+    known = held.classes >= 0
+    scrambled = held.classes.copy()
+    scrambled[known] = rng.permutation(held.classes[known])
+    other = train(data, config, held_out=held._replace(classes=scrambled))
+    np.testing.assert_array_equal(other.confusion, result.confusion)
+    np.testing.assert_array_equal(other.paper_confusion, result.paper_confusion)
+    # ... and the held-out scores count exactly the held-out trajectory's known samples
+    for name in ("selected", "paper"):
+        assert result.held_out[name].shape == (2, 3, 5, 5)
+        assert (result.held_out[name].sum(axis=(-2, -1)) == known.sum()).all()
+    error = result.held_out_error()
+    assert error.shape == (2,) and np.all((0 <= error) & (error <= 1))
+    # the same predictions scored against the scrambled labels: another error
+    assert not np.array_equal(other.held_out["selected"], result.held_out["selected"])
