@@ -70,3 +70,32 @@ def test_resampling_numpy_equals_jax():
     b = jax.jit(lambda f: resample_records(jnp, f, 100, 64, 4))(full)
     for key in a:
         np.testing.assert_allclose(np.asarray(b[key]), a[key], rtol=1e-5, atol=1e-6, err_msg=key)
+
+
+@pytest.mark.parametrize("name", ["corridor_blink", "maze64_moving"])
+def test_leading_batch_axes_equal_a_vmap_in_jax(worlds, name):
+    # the same functions take a batch axis in jax.numpy too (the C backend's lockstep path uses
+    # it with numpy): a (B, ...) call equals vmapping the one-robot call
+    w = worlds(name)
+    jp, c = jax.tree.map(jnp.asarray, w.params), ControllerParams()
+    rng = np.random.default_rng(1)
+    b, k = 4, w.params.obstacle_p0.shape[0]
+    x, y = w.spec.start_point
+    pose = jnp.asarray(np.stack([[x + rng.normal(0, 0.05), y + rng.normal(0, 0.05), rng.uniform(-3, 3)]
+                                 for _ in range(b)]), jnp.float32)
+    draws = [jnp.asarray(v, jnp.float32) for v in (rng.uniform(0.1, 2.0, (b, 17)), rng.uniform(0, 1, (b, 17)),
+                                                    rng.normal(size=(b, 17)), rng.normal(size=b), rng.random(b),
+                                                    rng.random((b, k)))]
+    dist, touch, n_dist, n_wander, n_switch, uniform = draws
+    geom = jnp.asarray(rng.integers(-1, w.model.ngeom, (b, 17)), jnp.int32)
+
+    def one(state, pose, dist, geom, touch, n_dist, n_wander, n_switch, uniform):
+        state, _, obstacle_mocap = A.world_step(jnp, jp, state, pose[..., :2], uniform)
+        return A.agent_step(jnp, jp, c, state, pose, dist, geom, touch, n_dist, n_wander, n_switch, obstacle_mocap)
+
+    state = A.initial_state(jnp, jp, pose[:, :2])
+    batched = jax.jit(one)(state, pose, dist, geom, touch, n_dist, n_wander, n_switch, uniform)
+    mapped = jax.jit(jax.vmap(one))(state, pose, dist, geom, touch, n_dist, n_wander, n_switch, uniform)
+    for a, m in zip(jax.tree.leaves(batched), jax.tree.leaves(mapped)):
+        assert a.shape == m.shape
+        np.testing.assert_allclose(np.asarray(a, np.float64), np.asarray(m, np.float64), rtol=1e-6, atol=1e-6)
