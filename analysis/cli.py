@@ -156,6 +156,9 @@ def cmd_train(args) -> int:
     from tqdm import tqdm
 
     stores = [str(p) for p in store_paths(args.data)]
+    save = getattr(args, "save", None)
+    if save is not None and os.path.exists(save) and not args.overwrite:
+        raise UserError(f"--save {save!r}: exists; pass --overwrite to replace it")
     held = getattr(args, "held_out", 0)
     if held and not 0 < held < len(stores):
         raise UserError(f"--held-out {held}: must leave at least one of the {len(stores)} stores to train on")
@@ -169,7 +172,7 @@ def cmd_train(args) -> int:
     passes = 1 if n <= config.chunk or config.readout == "nested" else 2
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
-        result = train(data, config, progress=bar.update, held_out=held_out)
+        result = train(data, config, progress=bar.update, held_out=held_out, model=save is not None)
     summary = write_results(out, stores[0] if len(stores) == 1 else stores[:len(stores) - held], config, result,
                             stores[len(stores) - held:] if held else None)
     nested = config.readout == "nested"
@@ -195,6 +198,48 @@ def cmd_train(args) -> int:
               + " (selection.csv)")
     print(f"wrote {out}/errors.csv, summary.csv, summary.json, confusion.npz, predictions.npz"
           + (", selection.csv" if nested else ""))
+    if save is not None:
+        from rcnav.reservoir.model import save_model
+        save_model(save, result.model)
+        print(f"wrote {save}: {result.model.seeds} reservoirs, the {result.model.readout} readout")
+    return 0
+
+
+def cmd_predict(args) -> int:
+    import numpy as np
+
+    from rcnav.analysis.train import TASKS, load_task_data, store_paths
+    from rcnav.reservoir.model import load_model, predict_model
+    from rcnav.sim.dataset import open_dataset
+
+    model = load_model(args.model)
+    task = "events" if model.task.reject else "location"
+    out = Path(args.out)
+    stores = store_paths(args.data)
+    names = [Path(p).name.removesuffix(".zarr") + ".npz" for p in stores]
+    if not args.overwrite:
+        for name in names:
+            if (out / name).exists():
+                raise UserError(f"--out {str(out / name)!r}: exists; pass --overwrite to replace it")
+    out.mkdir(parents=True, exist_ok=True)
+    for store, name in zip(stores, names):
+        data = open_dataset(store)
+        labelled = load_task_data(store, task) if TASKS[task] in data.arrays else None   # labels checked
+        inputs = labelled.inputs if labelled else np.asarray(data["inputs"], np.float32)
+        outputs, classes = predict_model(model, inputs)
+        truth = labelled.classes if labelled else np.full(len(inputs), -1, np.int64)
+        shown = outputs[0][:, 1:] if model.task.reject and model.readout == "selected" else outputs[0]
+        # reservoir 0's as `rcnav train`'s predictions.npz (so `rcnav render --predictions` draws it),
+        # every reservoir's as *_all
+        saved = {"predicted": classes[0], "outputs": shown, "classes": truth, "task": np.array(task),
+                 "predicted_all": classes, "outputs_all": outputs}
+        line = f"{store}: {model.seeds} reservoirs ({model.readout} readout)"
+        if labelled:
+            known = truth >= 0
+            error = (classes[:, known] != truth[None, known]).mean(axis=1)
+            line += f", test error {error.mean():.4f} +- {error.std():.4f}"
+        np.savez_compressed(out / name, **saved)
+        print(line)
     return 0
 
 
@@ -357,6 +402,9 @@ def parser() -> argparse.ArgumentParser:
                         "comma-separated (each is one more harvest; default: the grid's)")
     t.add_argument("--chunk", type=_positive_int, help="samples harvested at once (default 4096; paper readout)")
     t.add_argument("--out", required=True, help="output folder")
+    t.add_argument("--save", metavar="MODEL.npz",
+                   help="also write the reported readout refitted on all training samples (the reservoirs' "
+                        "key, hyperparameters and readouts) for `rcnav predict`")
     t.add_argument("--overwrite", action="store_true", default=False)
     t.add_argument("--quiet", action="store_true", default=False, help="no progress bar")
     t.set_defaults(run=cmd_train)
@@ -390,6 +438,15 @@ def parser() -> argparse.ArgumentParser:
                                      "completeness (exit 1 if any is unsound)")
     c.add_argument("stores", nargs="+")
     c.set_defaults(run=cmd_check)
+
+    p = sub.add_parser("predict", help="apply a model saved by `rcnav train --save` to stores: predictions "
+                                       "written per store, scored where the store has labels")
+    p.add_argument("--model", required=True, help="a model file of `rcnav train --save`")
+    p.add_argument("--data", nargs="+", required=True, help="stores, folders of stores or globs")
+    p.add_argument("--out", required=True, help="folder for <store>.npz: classes and outputs of every reservoir "
+                                                "(*_all) and reservoir 0's, which `rcnav render --predictions` draws")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(run=cmd_predict)
 
     x = sub.add_parser("explore", help="how well each store's trajectory explores its world: locations "
                                        "visited per third, loitering, touches, effective locations")

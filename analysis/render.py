@@ -105,6 +105,11 @@ class Replay:
             with np.load(path) as f:
                 self.predicted, self.outputs, self.task = f["predicted"], f["outputs"], str(f["task"])
                 self.truth = f["classes"]
+            samples = len(data) // self.factor if self.full else len(data)
+            if len(self.predicted) != samples:
+                raise RenderError(f"--predictions {str(path)!r}: {len(self.predicted)} samples; the store "
+                                  f"{str(store)!r} has {samples} (predictions of another store, or of several "
+                                  "trained together: `rcnav predict` writes one file per store)")
         # frames: (row of the arrays, control step, resampled sample)
         total = len(data) * (1 if self.full else self.factor)
         stop = total if config.stop is None else min(config.stop, total)

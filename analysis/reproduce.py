@@ -130,16 +130,18 @@ def _generate(group) -> tuple[str, float]:
 
 
 def lockstep_jobs(jobs: list) -> list[tuple[list, list]]:
-    """``(config, path)`` jobs gathered into groups of the same config with consecutive seeds
-    (trajectories of one experiment), each run in lockstep by one process."""
+    """``(config, path)`` jobs gathered into groups (of at most ``LOCKSTEP``) of the same config
+    with consecutive seeds (trajectories of one experiment), each run in lockstep by one process."""
     import dataclasses as dc
+
+    from rcnav.sim.generate import LOCKSTEP
 
     groups: list[tuple[list, list]] = []
     for config, path in jobs:
         if groups:
             last, paths = groups[-1]
-            if (dc.replace(last[-1], seed=config.seed) == config and config.seed == last[-1].seed + 1
-                    and path.parent == paths[-1].parent):
+            if (len(last) < LOCKSTEP and dc.replace(last[-1], seed=config.seed) == config
+                    and config.seed == last[-1].seed + 1 and path.parent == paths[-1].parent):
                 last.append(config)
                 paths.append(path)
                 continue
@@ -326,9 +328,8 @@ def run_ablation(out: Path, scale: Scale, seeds: int, arch, full: dict[int, np.n
 def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> dict:
     """Readouts trained on all of exp. 3's trajectory 0; steps to the first correct
     prediction after each kidnapping on the fresh trajectories."""
-    import jax
-
     from rcnav import reservoir as R
+    from rcnav.reservoir.model import paper_model, predict_model
     from rcnav.sim.dataset import open_dataset, store_world
 
     from .train import load_task_data
@@ -337,17 +338,16 @@ def run_kidnapping(out: Path, scale: Scale, seeds: int, arch, key: int = 0) -> d
     e = EXPERIMENTS[k.train_experiment - 1]
     store = dataset_path(out, e.world, scale.steps(e), 0)
     data = open_dataset(store)
-    inputs, classes, n_classes, reject = load_task_data(store, e.task)   # the label checks of rcnav train
+    inputs, classes, n_classes, reject, _ = load_task_data(store, e.task)   # the label checks of rcnav train
     task = R.Task(n_classes, reject)
-    res = R.make_reservoirs(jax.random.PRNGKey(key), seeds, inputs.shape[1], arch)
-    readouts = R.fit_readouts(res, R.Hyperparameters(), inputs, classes, task)
+    # the paper's readout fitted on the whole dataset, as `rcnav train --readout paper --save`
+    model = paper_model(key, arch, R.Hyperparameters(), seeds, inputs, classes, task)
     factor = int(data.attrs["resample_factor"])
     recovery, never, example = [], 0, None
     for t in range(k.trajectories):
         trial = open_dataset(kidnap_path(out, scale, k.first_seed + t))
         truth = np.asarray(trial["location"], np.int64)
-        outputs, predicted = R.predict(res, R.Hyperparameters(), np.asarray(trial["inputs"], np.float32),
-                                       readouts, task)
+        outputs, predicted = predict_model(model, np.asarray(trial["inputs"], np.float32))   # `rcnav predict`
         for step, location in k.kidnaps():
             i = step // factor
             nxt = [s for s, _ in k.kidnaps() if s > step]

@@ -1,8 +1,11 @@
-"""Training reservoirs on a store: ``rcnav train``.
+"""Training reservoirs on a store, or on several: ``rcnav train``.
 
 The store's ``resampled`` inputs feed S reservoirs from one key; the labels of the task
 (``event`` for ``events``, ``location`` for ``location``) are cross-validated over k
-contiguous folds. Written to the output folder:
+contiguous folds. Several stores are trajectories (``load_trajectories``): concatenated,
+the reservoir restarted from zero at each, the first samples of each washed out, the folds
+made of whole trajectories when there are enough; held-out stores are scored apart by each
+fold's models. Written to the output folder:
 
 - ``errors.csv``: one row per (grid point, seed, fold, split): the error and, for events,
   the error of always answering "no event", hit and false-alarm rates, and the samples;
@@ -16,7 +19,10 @@ contiguous folds. Written to the output folder:
   decision and (with ``select_input_scaling``) input scaling, chosen on the training folds
   only, and its inner-fold error;
 - ``predictions.npz``: seed 0's cross-validated class and outputs per sample at the first
-  grid point (``rcnav render --predictions`` draws them).
+  grid point (``rcnav render --predictions`` draws them), and ``starts``: where each store
+  of the concatenation begins;
+- with held-out stores, ``summary.json`` ``held_out`` (their test error, both readouts) and
+  ``confusion.npz`` ``held_out_selected_confusion`` / ``held_out_paper_confusion`` (S, k, C, C).
 
 Readouts: ``nested`` (the default) reports rcnav's selected readout (+-1 targets; ridge and,
 for events, the decision chosen by nested cross-validation, ``reservoir.nested``) with the
@@ -127,8 +133,16 @@ class TaskData(NamedTuple):
     starts: tuple = (0,)   # the sample at which each trajectory starts (several stores)
 
 
+def _natural(path: Path) -> list:
+    """Sort key: numbers in a name compare as numbers (seed2 before seed10)."""
+    import re
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(path))]
+
+
 def store_paths(data) -> list[Path]:
-    """The stores ``--data`` names: a store, a folder of stores, a glob, or a list of these."""
+    """The stores ``--data`` names: a store, a folder of stores, a glob, or a list of these; each
+    folder's and glob's stores in natural order (``..._seed2`` before ``..._seed10``), a store
+    named twice taken once."""
     import glob
 
     items = [data] if isinstance(data, (str, Path)) else list(data)
@@ -136,17 +150,23 @@ def store_paths(data) -> list[Path]:
     for item in items:
         text = str(item)
         if any(ch in text for ch in "*?["):
-            matched = sorted(glob.glob(text))
+            matched = sorted(glob.glob(text), key=_natural)
             if not matched:
                 raise TrainError(f"--data {text!r}: matches no store")
             out += [Path(m) for m in matched]
         else:
             path = Path(text)
             # a folder of stores (a batch); anything else is one store, checked when opened
-            inside = sorted(p for p in path.iterdir() if (p / "zarr.json").exists()) \
+            inside = sorted((p for p in path.iterdir() if (p / "zarr.json").exists()), key=_natural) \
                 if path.is_dir() and not (path / "zarr.json").exists() else []
             out += inside or [path]
-    return out
+    seen: set = set()
+    unique = []
+    for p in out:
+        if p.resolve() not in seen:
+            seen.add(p.resolve())
+            unique.append(p)
+    return unique
 
 
 TRAJECTORY_WASHOUT = 20   # samples at the start of each of several trajectories left out (2 s of travel x 10)
@@ -162,8 +182,9 @@ def load_trajectories(data, task: str, washout: int | None = None) -> TaskData:
     paths = store_paths(data)
     if washout is None:
         washout = 0 if len(paths) == 1 else TRAJECTORY_WASHOUT
-    if not isinstance(washout, int) or isinstance(washout, bool) or washout < 0:
-        raise TrainError(f"washout = {washout!r}: must be an integer >= 0 (samples)")
+    if not isinstance(washout, (int, np.integer)) or isinstance(washout, bool) or washout < 0:
+        raise TrainError(f"trajectory_washout = {washout!r}: must be an integer >= 0 (samples)")
+    washout = int(washout)
     parts = [load_task_data(p, task) for p in paths]
     for p, part in zip(paths[1:], parts[1:]):
         if part.n_classes != parts[0].n_classes or part.inputs.shape[1] != parts[0].inputs.shape[1]:
@@ -222,6 +243,7 @@ class TrainResult(NamedTuple):
     # held-out trajectories (``train(held_out=...)``): readout -> (S, k, C, C) counts of each
     # outer fold's model on trajectories no fit saw ("selected", "paper"), grid point 0
     held_out: dict | None = None
+    model: object = None          # ``train(model=True)``: the reported readout refitted on all samples
 
     def held_out_error(self, readout: str = "selected") -> np.ndarray | None:
         """(seeds,) error on the held-out trajectories, mean over the outer folds' models."""
@@ -251,15 +273,20 @@ class TrainResult(NamedTuple):
 
 
 def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: int = 1,
-          held_out: TaskData | None = None) -> TrainResult:
+          held_out: TaskData | None = None, model: bool = False) -> TrainResult:
     """Cross-validates ``config.seeds`` reservoirs with the configured readout.
 
     The one training path of ``rcnav train``, ``rcnav reproduce`` and the Python API.
     ``prediction_seeds``: reservoirs whose per-sample cross-validated predictions are kept
     (``predicted`` (P, T), ``outputs`` (P, T, n); P = 1 keeps seed 0's as (T,), (T, n)).
     ``held_out``: trajectories scored apart (nested readout): each outer fold's models, fitted
-    and chosen on ``data`` alone, predict them (``TrainResult.held_out``).
+    and chosen on ``data`` alone, predict them (``TrainResult.held_out``). ``model``: also
+    refit the reported readout on all samples (``reservoir.model``: the selected readout with
+    each reservoir's most frequent choice, or the paper's at grid point 0) as
+    ``TrainResult.model``, for ``rcnav train --save`` and ``rcnav predict``.
     """
+    from rcnav.reservoir.model import paper_model, selected_model
+
     import jax
 
     from rcnav import reservoir as R
@@ -267,9 +294,11 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
 
     config.validate()
     inputs, classes, n_classes, reject, starts = data
-    if len(starts) > 1 and config.readout == "paper":
-        raise TrainError("readout = 'paper' trains one store; with several (trajectories) use the default "
-                         "'nested', whose results hold the paper's readout beside the selected one")
+    if (len(starts) > 1 or held_out is not None) and config.readout == "paper":
+        raise TrainError("readout = 'paper' trains one store and scores no held-out one; with several "
+                         "(trajectories) or held_out use the default 'nested', whose results hold the paper's "
+                         "readout beside the selected one")
+    held = None
     arch, grid = config.architecture(), config.grid()
     reservoirs = R.make_reservoirs(jax.random.PRNGKey(config.key), config.seeds, inputs.shape[1], arch)
     task = R.Task(n_classes, reject)
@@ -282,6 +311,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
             outputs, predicted = R.cv_predictions(first, point, inputs, readouts[0, :prediction_seeds], task,
                                                   config.folds)
             paper, selection, paper_predicted = None, None, None
+            fitted = paper_model(config.key, arch, point, config.seeds, inputs, classes, task, starts) \
+                if model else None
         else:
             result = nested_cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
                                            config.nested_readout(), starts=starts)
@@ -298,12 +329,14 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
             selection = selection_rows(grid, result)
             if held_out is not None:
                 held = _held_out_confusion(result, reservoirs, point, held_out, task)
+            fitted = selected_model(result, config.key, arch, point, inputs, classes, task, starts) \
+                if model else None
     except R.ReservoirConfigError as exc:
         raise TrainError(str(exc)) from None
     predictions = {"classes": classes, "predicted": predicted[0] if prediction_seeds == 1 else predicted,
-                   "outputs": outputs[0] if prediction_seeds == 1 else outputs, "task": np.array(config.task)}
-    return TrainResult(grid, confusion, paper, selection, reject, predictions, paper_predicted,
-                       held if held_out is not None else None)
+                   "outputs": outputs[0] if prediction_seeds == 1 else outputs, "task": np.array(config.task),
+                   "starts": np.asarray(starts, np.int64)}
+    return TrainResult(grid, confusion, paper, selection, reject, predictions, paper_predicted, held, fitted)
 
 
 def _held_out_confusion(result, reservoirs, point, held_out: TaskData, task) -> dict:

@@ -124,14 +124,23 @@ def _task_data(data, task: Task, n_classes: int | None, washout: int | None):
     return TaskData(inputs, classes, n, task == "events")
 
 
+def _store_set(data, store_paths) -> set:
+    """The resolved store paths ``data`` names (empty for arrays)."""
+    if isinstance(data, (str, Path)) or (isinstance(data, (list, tuple)) and data
+                                         and all(isinstance(d, (str, Path)) for d in data)):
+        return {p.resolve() for p in store_paths(data)}
+    return set()
+
+
 def train(data, task: Task = "location", *, n_classes: int | None = None, progress: bool = False,
           trajectory_washout: int | None = None, held_out=None, **config):
     """Cross-validates reservoirs on a store (a path), several stores (a list of paths, a
     folder or a glob: one trajectory each, the reservoir restarted from zero at each, the
     first ``trajectory_washout`` samples of each left out, the folds made of whole
     trajectories when there are enough) or on arrays ``(inputs, classes)``; ``held_out``
-    (stores, in the same forms) are scored apart by each fold's models
-    (``TrainResult.held_out_error()``),
+    (stores, in the same forms, none of them in ``data``) are scored apart by each fold's
+    models (``TrainResult.held_out_error()``; with held-out stores the washout defaults to
+    ``TRAJECTORY_WASHOUT`` for all, the training store too),
     as ``rcnav train`` does: by default 30 reservoirs of the paper's hyperparameters with
     the nested-CV readout (``readout="paper"`` for the paper's exact method). Other keywords
     are ``TrainConfig`` fields (``seeds``, ``folds``, ``neurons``, ``spectral_radius``, ...).
@@ -148,9 +157,13 @@ def train(data, task: Task = "location", *, n_classes: int | None = None, progre
     if progress:
         from tqdm import tqdm
         bar = tqdm(unit="sample", desc="reservoirs").update
-    if trajectory_washout is None and held_out is not None:    # several trajectories: one washout for all
-        from rcnav.analysis.train import TRAJECTORY_WASHOUT
-        trajectory_washout = TRAJECTORY_WASHOUT
+    from rcnav.analysis.train import TRAJECTORY_WASHOUT, TrainError, store_paths
+
+    if held_out is not None:
+        if trajectory_washout is None:          # several trajectories: one washout for all
+            trajectory_washout = TRAJECTORY_WASHOUT
+        if _store_set(data, store_paths) & _store_set(held_out, store_paths):
+            raise TrainError("held_out: names a store that data names too (a trajectory both trained and held out)")
     data = _task_data(data, task, n_classes, trajectory_washout)
     held_out = None if held_out is None else _task_data(held_out, task, n_classes, trajectory_washout)
     return run(data, cfg, progress=bar, held_out=held_out)

@@ -156,9 +156,12 @@ def grouped_bounds(n: int, n_folds: int, starts: tuple[int, ...] = (0,)) -> list
     """Outer fold bounds of ``n`` samples made of trajectories starting at ``starts``: with at
     least ``n_folds`` trajectories each fold holds whole ones (the trajectory boundaries
     nearest to equal folds), otherwise contiguous folds of samples (``fold_bounds``)."""
+    contiguous = fold_bounds(n, n_folds)          # checks n_folds >= 2 and n >= n_folds
     starts = sorted(set(int(s) for s in starts) | {0})
+    if starts[-1] >= n:
+        raise ReservoirConfigError(f"trajectory start {starts[-1]}: outside the {n} samples")
     if len(starts) < n_folds:
-        return fold_bounds(n, n_folds)
+        return contiguous
     edges = np.array(starts[1:] + [n])
     bounds = [0]
     for k in range(1, n_folds):

@@ -55,10 +55,10 @@ def initial_state(xp, p: WorldParams, xy) -> AgentState:
 
 
 def world_step(xp, p: WorldParams, a: AgentState, xy, blink_uniform):
-    """Updates targets and obstacles for the robot at ``xy``.
+    """Updates targets and obstacles for the robot(s) at ``xy`` (..., 2).
 
     Returns:
-      (state, target_mocap (nT, 3), obstacle_mocap (K, 3)).
+      (state, target_mocap (..., nT, 3), obstacle_mocap (..., K, 3)).
     """
     target_timer, target_mocap = dynamics.target_step(xp, p, xy, a.target_timer)
     s, direction, visible, obstacle_mocap = dynamics.obstacle_step(
@@ -73,11 +73,13 @@ def agent_step(xp, p: WorldParams, c: controller.ControllerParams, a: AgentState
                scripted_turn=None):
     """Readings, control decision and labels of one step.
 
-    Args:
-      scripted_turn: () steering adjustment [deg] that replaces the controller's (open loop).
+    Args (leading batch axes ``...`` on all but the parameters):
+      pose: (..., 3). ray_dist, ray_geom, touch, distance_noise: (..., 17).
+      wander_noise, switch_uniform: (...). obstacle_mocap: (..., K, 3).
+      scripted_turn: (...) steering adjustment [deg] that replaces the controller's (open loop).
 
     Returns:
-      (state, base_velocity (3,), wheel_speeds (2,), record).
+      (state, base_velocity (..., 3), wheel_speeds (..., 2), record).
     """
     xy, heading = pose[..., :2], pose[..., 2]
     r = readings.sense(xp, p, ray_dist, ray_geom, touch, distance_noise)

@@ -138,8 +138,9 @@ class CPhysics(Physics):
         for b in np.flatnonzero(~ok):
             reset(self.world, data[b], None if self.starts is None else self.starts[b])
             if not healthy(np, data[b].qpos, data[b].qvel):
+                pose = data[b].qpos[self.ids.qpos_adr].tolist()
                 raise PhysicsError(f"world {self.world.spec.name!r}: the physics state is not finite "
-                                   "at the start pose")
+                                   f"at the start pose {pose}")
             start = A.initial_state(np, self.p, data[b].qpos[self.ids.qpos_adr[:2]])
             for k, v in fields.items():
                 v[b] = getattr(start, k)

@@ -10,7 +10,7 @@ from .xputil import clip
 
 
 def box_gap(xp, xy, centre, half):
-    """Distance from a point to axis-aligned boxes (negative inside). (K, 2) -> (K,)"""
+    """Distance from points to axis-aligned boxes (negative inside): (..., 1 or K, 2) -> (..., K)."""
     q = xp.abs(xy - centre) - half
     outside = xp.sqrt((xp.maximum(q, 0.0) ** 2).sum(axis=-1))
     return outside + xp.minimum(q.max(axis=-1), 0.0)
@@ -18,10 +18,10 @@ def box_gap(xp, xy, centre, half):
 
 def target_step(xp, p: WorldParams, xy, timer):
     """Captures a visible target the robot reaches; a captured target is put back in its
-    place after ``refractory_steps``. ``timer`` (nT,) counts down; 0 means visible.
+    place after ``refractory_steps``. ``xy`` (..., 2); ``timer`` (..., nT) counts down; 0 means visible.
 
     Returns:
-      (timer, mocap_pos): the new timers and the (nT, 3) positions of the target bodies.
+      (timer, mocap_pos): the new timers and the (..., nT, 3) positions of the target bodies.
     """
     if p.target_xy.shape[0] == 0:
         return timer, xp.zeros(xy.shape[:-1] + (0, 3), xp.float32)

@@ -21,7 +21,7 @@ from .mjx_import import load_mjx
 from .processes import cpu_process_pool
 from .schema import dims as schema_dims
 from .start import start_pose
-from .store import StoreExistsError, StoreWriter, is_complete
+from .store import StoreExistsError, StoreWriter, committed_steps, is_complete
 from .world import SimWorld, make_world
 
 MAX_BATCH = 1_000_000      # stores of one batch (one folder)
@@ -114,11 +114,19 @@ def _generate_group(args) -> int:
     """One process's share of a C batch: a group of consecutive seeds in lockstep (one alone
     as ``generate``); returns the number of rollouts."""
     config, paths, overwrite = args
-    if len(paths) == 1:
-        generate(config, paths[0], overwrite=overwrite, progress=False)
-    else:
-        world = make_world(config.world, config.resample_factor)
-        _write_batch(world, config, paths, "c", overwrite, progress=False, writers=0)
+    # stores of an interrupted run resume in runs of equal progress: a group formed anew (say on
+    # a machine with other cores) may hold stores of several old groups, chunks apart
+    done = [0 if overwrite else committed_steps(p) for p in paths]
+    first = 0
+    for b in range(1, len(paths) + 1):
+        if b == len(paths) or done[b] != done[first]:
+            run = dataclasses.replace(config, seed=config.seed + first)
+            if b - first == 1:
+                generate(run, paths[first], overwrite=overwrite, progress=False)
+            else:
+                world = make_world(config.world, config.resample_factor)
+                _write_batch(world, run, paths[first:b], "c", overwrite, progress=False, writers=0)
+            first = b
     return len(paths)
 
 

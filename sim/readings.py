@@ -15,10 +15,10 @@ from .xputil import clip
 
 
 class Readings(NamedTuple):
-    distance: object   # (17,) normalised, noisy, in [0, 1]; 1 = nothing within range
-    colour: object     # (17,) colour code of the class the ray hits (0 = nothing)
-    contact: object    # (17,) 1 where the touch sensor feels a force
-    hit_class: object  # (17,) int class of the hit object (the controller's view)
+    distance: object   # (..., 17) normalised, noisy, in [0, 1]; 1 = nothing within range
+    colour: object     # (..., 17) colour code of the class the ray hits (0 = nothing)
+    contact: object    # (..., 17) 1 where the touch sensor feels a force
+    hit_class: object  # (..., 17) int class of the hit object (the controller's view)
 
 
 def normalised_distance(xp, p: WorldParams, ray_dist, ray_geom):
@@ -35,11 +35,11 @@ def in_range(xp, p: WorldParams, ray_dist, ray_geom):
 def sense(xp, p: WorldParams, ray_dist, ray_geom, touch, noise) -> Readings:
     """Turns raw ray casts and touch sensor values into the robot's readings.
 
-    Args:
-      ray_dist: (17,) distance from the chassis centre to the hit (any value where no hit).
-      ray_geom: (17,) id of the hit geom, -1 for none.
-      touch: (17,) touch sensor values (normal force).
-      noise: (17,) standard normal draws for the distance noise.
+    Args (any leading batch axes ``...``):
+      ray_dist: (..., 17) distance from the chassis centre to the hit (any value where no hit).
+      ray_geom: (..., 17) id of the hit geom, -1 for none.
+      touch: (..., 17) touch sensor values (normal force).
+      noise: (..., 17) standard normal draws for the distance noise.
     """
     hit_class = p.geom_class[xp.where(in_range(xp, p, ray_dist, ray_geom), ray_geom, -1)]
     clean = normalised_distance(xp, p, ray_dist, ray_geom)

@@ -10,6 +10,7 @@ the float32 MJX one start from the same numbers.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -21,6 +22,7 @@ from rcnav.mjcf.spec import WALL, WorldSpec
 START_STREAM = 0x53544152       # "STAR": the start's own random stream, apart from the noise's
 
 
+@functools.lru_cache(maxsize=64)
 def start_candidates(spec: WorldSpec) -> np.ndarray:
     """(n, 2) the points a random start may draw: the centres of the floor cells whose four
     neighbours are floor too (so the robot, no wider than a cell, touches no wall), that the
@@ -38,7 +40,9 @@ def start_candidates(spec: WorldSpec) -> np.ndarray:
         clear = all(_box_gap((x, y), o.p0, o.half_size) - spec.robot.radius >= o.clearance for o in spec.obstacles)
         if clear and all(math.dist((x, y), t) >= spec.targets.capture_radius for t in spec.target_points):
             out.append((x, y))
-    return np.array(out, np.float64).reshape(-1, 2)
+    points = np.array(out, np.float64).reshape(-1, 2)
+    points.flags.writeable = False          # cached: shared by every call for this world
+    return points
 
 
 def _cell(spec: WorldSpec, x: float, y: float) -> tuple[int, int]:

@@ -26,13 +26,13 @@ MAX_SPEED = 100.0          # |qvel| beyond this counts as an exploding state
 
 
 class StepInputs(NamedTuple):
-    """What a step draws from outside its carry."""
-    distance_noise: Any     # (17,) standard normal
-    wander_noise: Any       # () standard normal
-    blink_uniform: Any      # (K,) uniform
-    switch_uniform: Any     # () uniform
+    """What a step draws from outside its carry (with the batch's leading axes ``...``)."""
+    distance_noise: Any     # (..., 17) standard normal
+    wander_noise: Any       # (...) standard normal
+    blink_uniform: Any      # (..., K) uniform
+    switch_uniform: Any     # (...) uniform
     kidnap: Any             # () int: move the robot(s) to this location point first; -1 or None: stay
-    scripted_turn: Any = None   # () steering [deg] replacing the controller's (open loop)
+    scripted_turn: Any = None   # (...) steering [deg] replacing the controller's (open loop)
 
 
 class Physics:

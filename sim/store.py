@@ -115,6 +115,14 @@ def is_complete(path: str | Path) -> bool:
         return False
 
 
+def committed_steps(path: str | Path) -> int:
+    """The steps ``path`` has committed (0 for no store or one without a readable marker)."""
+    try:
+        return int(read_marker(path).get("committed_steps", 0))
+    except (StoreError, TypeError, ValueError):
+        return 0
+
+
 class StoreWriter:
     """Writes one rollout store chunk by chunk.
 

@@ -14,8 +14,9 @@ import pytest
 
 from rcnav.sim.backend_c import rollout_c, rollout_c_batch
 from rcnav.sim.config import RolloutConfig
-from rcnav.sim.store import is_complete
-from rcnav.sim.generate import LOCKSTEP, _write_batch, generate, generate_batch, lockstep_groups, store_name
+from rcnav.sim.store import committed_steps, is_complete
+from rcnav.sim.generate import (LOCKSTEP, _generate_group, _write_batch, generate, generate_batch, lockstep_groups,
+                                store_name)
 
 WORLDS = ["corridor", "corridor_blink", "maze64", "symmetric29", "maze64_moving"]
 
@@ -25,11 +26,11 @@ def digest(path: Path) -> dict:
             for f in sorted(path.rglob("*")) if f.is_file()}
 
 
-@pytest.mark.parametrize("name", WORLDS)
-def test_a_batch_in_lockstep_equals_each_seed_alone(worlds, name):
+@pytest.mark.parametrize("name,start", [(w, "paper") for w in WORLDS] + [("maze64_moving", "random")])
+def test_a_batch_in_lockstep_equals_each_seed_alone(worlds, name, start):
     world = worlds(name)
     kidnap = ((300, 2), (700, 0)) if len(world.spec.location_points) > 2 else ()
-    config = RolloutConfig(world=name, steps=1200, chunk_steps=600, seed=3, kidnap=kidnap)
+    config = RolloutConfig(world=name, steps=1200, chunk_steps=600, seed=3, kidnap=kidnap, start=start)
     batch = list(rollout_c_batch(world, config, 3))
     for b in range(3):
         alone = list(rollout_c(world, dataclasses.replace(config, seed=3 + b)))
@@ -42,8 +43,12 @@ def test_a_batch_in_lockstep_equals_each_seed_alone(worlds, name):
                 np.testing.assert_array_equal(chunk.carry[b][k], v, err_msg=f"carry {k}, element {b}")
     # continued from the carries after the first chunk: the second chunk again
     (resumed,) = list(rollout_c_batch(world, config, 3, start_chunk=1, carries=batch[0].carry))
-    for k, v in batch[1].full.items():
-        np.testing.assert_array_equal(resumed.full[k], v, err_msg=k)
+    for part in ("full", "resampled"):
+        for k, v in getattr(batch[1], part).items():
+            np.testing.assert_array_equal(getattr(resumed, part)[k], v, err_msg=f"{part} {k}")
+    for b in range(3):
+        for k, v in batch[1].carry[b].items():
+            np.testing.assert_array_equal(resumed.carry[b][k], v, err_msg=f"carry {k}")
 
 
 def test_lockstep_groups_cover_the_batch_evenly():
@@ -59,11 +64,37 @@ def test_lockstep_groups_cover_the_batch_evenly():
 @pytest.mark.subprocess
 def test_generate_batch_writes_the_stores_of_single_runs(tmp_path):
     config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)
-    generate_batch(config, tmp_path / "batch", 3, backend="c", progress=False)   # groups of 2 and 1 on 2 cores
+    generate_batch(config, tmp_path / "batch", 3, backend="c", progress=False)   # as many groups as cores
+    paths = [tmp_path / "group" / store_name(config.world, 5 + b) for b in range(3)]
+    _generate_group((config, paths, False))                        # one group of 3 in lockstep, any machine
     for b in range(3):
         name = store_name(config.world, 5 + b)
         alone = generate(dataclasses.replace(config, seed=5 + b), tmp_path / "alone" / name, progress=False)
-        assert digest(tmp_path / "batch" / name) == digest(alone)
+        assert digest(tmp_path / "batch" / name) == digest(alone) == digest(paths[b])
+
+
+def test_a_regrouped_resume_runs_stores_of_unequal_progress_apart(worlds, tmp_path):
+    # stores two chunks apart (two old groups, say, on a machine with other cores) in one new group
+    config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)
+    paths = [tmp_path / "a" / store_name(config.world, 5 + b) for b in range(3)]
+    _generate_group((config, paths, False))
+    again = [tmp_path / "b" / p.name for p in paths]
+
+    def stop_at(chunk):
+        def stop(index):
+            if index == chunk:
+                raise KeyboardInterrupt
+        return stop
+
+    world = worlds("corridor_blink")
+    for path, seed, chunk in ((again[0], 5, 0), (again[1], 6, 2), (again[2], 7, 0)):
+        with pytest.raises(KeyboardInterrupt):
+            _write_batch(world, dataclasses.replace(config, seed=seed), [path], "c", False, False, 0,
+                         on_chunk=stop_at(chunk))
+    assert [committed_steps(p) for p in again] == [400, 1200, 400] and not is_complete(again[1])
+    _generate_group((config, again, False))
+    for p, q in zip(paths, again):
+        assert digest(p) == digest(q)
 
 
 def test_an_interrupted_lockstep_group_resumes_byte_identical(worlds, tmp_path):

@@ -93,19 +93,31 @@ def test_held_out_trajectories_never_enter_a_fit(stores):
     data = load_trajectories(stores[:3], "events")
     held = load_trajectories(stores[3:], "events", 20)
     result = train(data, config, held_out=held)
-    # planted signal: held-out labels scrambled change nothing of the fits and choices ...
+    # planted signal: held-out samples replaced by others (inputs from noise, labels all one
+    # class) change nothing of the fits and choices ...
     rng = np.random.default_rng(0)
     known = held.classes >= 0
-    scrambled = held.classes.copy()
-    scrambled[known] = rng.permutation(held.classes[known])
-    other = train(data, config, held_out=held._replace(classes=scrambled))
+    planted = held._replace(inputs=rng.random(held.inputs.shape).astype(np.float32),
+                            classes=np.where(known, 1, -1))
+    other = train(data, config, held_out=planted)
     np.testing.assert_array_equal(other.confusion, result.confusion)
     np.testing.assert_array_equal(other.paper_confusion, result.paper_confusion)
+    assert other.selection == result.selection
+    # ... the held-out scores are each fold's paper readout applied to them (an independent path)
+    res = R.make_reservoirs(jax.random.PRNGKey(config.key), 2, held.inputs.shape[1], R.Architecture(n_neurons=30))
+    nested = R.nested_cross_validate(res, R.Hyperparameters(), data.inputs, data.classes, R.Task(5, True), 3,
+                                     config.nested_readout(), starts=data.starts)
+    for k in range(3):
+        _, predicted = R.predict(res, R.Hyperparameters(), held.inputs, nested.paper_readouts[0, :, k],
+                                 R.Task(5, True), held.starts)
+        for s in range(2):
+            want = np.zeros((5, 5), np.int64)
+            np.add.at(want, (held.classes[known], predicted[s, known]), 1)
+            np.testing.assert_array_equal(result.held_out["paper"][s, k], want)
     # ... and the held-out scores count exactly the held-out trajectory's known samples
     for name in ("selected", "paper"):
         assert result.held_out[name].shape == (2, 3, 5, 5)
         assert (result.held_out[name].sum(axis=(-2, -1)) == known.sum()).all()
     error = result.held_out_error()
     assert error.shape == (2,) and np.all((0 <= error) & (error <= 1))
-    # the same predictions scored against the scrambled labels: another error
     assert not np.array_equal(other.held_out["selected"], result.held_out["selected"])
