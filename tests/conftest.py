@@ -27,3 +27,15 @@ def pytest_collection_modifyitems(config, items):
     """The check of the mujoco / mujoco-mjx pair runs first: a broken pair fails in
     seconds, before the long MJX tests."""
     items.sort(key=lambda item: item.module.__name__ != "test_mjx_pair")
+
+
+@pytest.fixture(scope="session")
+def trajectory_stores(tmp_path_factory):
+    """Four short corridor_blink trajectories from random starts (seeds 0-3, 240 samples each),
+    shared by the many-trajectory training tests."""
+    from rcnav.sim.config import RolloutConfig
+    from rcnav.sim.generate import generate_batch
+
+    config = RolloutConfig(world="corridor_blink", steps=24_000, chunk_steps=6_000, seed=0, start="random",
+                           full_rate=False)
+    return generate_batch(config, tmp_path_factory.mktemp("trajectories"), 4, backend="c", progress=False)

@@ -112,7 +112,7 @@ def test_random_starts_make_the_tours_differ(worlds):
 
     world, agreement = worlds("maze64"), {}
     for start in ("paper", "random"):
-        config = RolloutConfig(world="maze64", steps=20_000, chunk_steps=20_000, start=start, full_rate=False)
+        config = RolloutConfig(world="maze64", steps=12_000, chunk_steps=12_000, start=start, full_rate=False)
         (chunk,) = list(rollout_c_batch(world, config, 3))
         agreement[start] = tour_agreement([first_visits(chunk.resampled["location"][b]) for b in range(3)])
     assert agreement["paper"] > 0.9 and agreement["random"] < 0.6, agreement

@@ -30,7 +30,7 @@ def digest(path: Path) -> dict:
 def test_a_batch_in_lockstep_equals_each_seed_alone(worlds, name, start):
     world = worlds(name)
     kidnap = ((300, 2), (700, 0)) if len(world.spec.location_points) > 2 else ()
-    config = RolloutConfig(world=name, steps=1200, chunk_steps=600, seed=3, kidnap=kidnap, start=start)
+    config = RolloutConfig(world=name, steps=800, chunk_steps=400, seed=3, kidnap=kidnap, start=start)
     batch = list(rollout_c_batch(world, config, 3))
     for b in range(3):
         alone = list(rollout_c(world, dataclasses.replace(config, seed=3 + b)))

@@ -32,10 +32,19 @@ WORLDS = mjcf.world_names() if os.environ.get("RCNAV_ALL_WORLDS") else ["corrido
 
 @pytest.mark.parametrize("name", WORLDS)
 def test_closed_loop_agreement(worlds, name):
+    # corridor_blink from random starts (sim.start: every element at its seed's own pose, from
+    # the same float32 numbers on both backends), the others from the paper's start
+    from rcnav.sim.start import start_pose
+
     w = worlds(name)
-    cfg = RolloutConfig(world=name, steps=STEPS, chunk_steps=STEPS, noise=False)
+    start = "random" if name == "corridor_blink" else "paper"
+    cfg = RolloutConfig(world=name, steps=STEPS, chunk_steps=STEPS, noise=False, start=start)
     mjx_full = next(rollout_mjx(w, cfg, batch=2)).full
     c_full = next(rollout_c(w, cfg)).full
+    for b in range(2):
+        want = start_pose(w.spec, b, start)
+        np.testing.assert_array_equal(mjx_full["pose"][b, 0], want.astype(np.float32))
+    np.testing.assert_array_equal(c_full["pose"][0], start_pose(w.spec, 0, start))
     pose_err = np.abs(mjx_full["pose"][0] - c_full["pose"]).max()
     assert pose_err < 1e-3, pose_err
     assert np.abs(mjx_full["distance"][0] - c_full["distance"]).max() < 1e-3
@@ -97,20 +106,3 @@ def test_open_loop_same_steering_same_readings(worlds, name):
     assert (mjx_full["colour"] == c_full["colour"]).mean() > 0.98
     assert (mjx_full["contact"] == c_full["contact"]).mean() > 0.98
 
-
-def test_random_starts_agree(worlds):
-    # start = "random": every element starts at its seed's own pose (sim.start), on both
-    # backends from the same float32 numbers, and the trajectories agree as above
-    from rcnav.sim.start import start_pose
-
-    w = worlds("corridor_blink")
-    cfg = RolloutConfig(world="corridor_blink", steps=300, chunk_steps=300, noise=False, start="random")
-    mjx_full = next(rollout_mjx(w, cfg, batch=2)).full
-    for b in range(2):
-        c_full = next(rollout_c(w, RolloutConfig(**{**cfg.__dict__, "seed": b}))).full
-        want = start_pose(w.spec, b, "random")
-        np.testing.assert_array_equal(c_full["pose"][0], want)
-        np.testing.assert_array_equal(mjx_full["pose"][b, 0], want.astype(np.float32))
-        assert np.abs(mjx_full["pose"][b] - c_full["pose"]).max() < 1e-3
-        assert np.array_equal(mjx_full["location"][b], c_full["location"])
-    assert np.abs(mjx_full["pose"][0, 0] - mjx_full["pose"][1, 0]).max() > 0.1

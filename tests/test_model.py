@@ -12,8 +12,6 @@ from rcnav import reservoir as R
 from rcnav.analysis.cli import main
 from rcnav.analysis.train import TrainConfig, load_trajectories, train
 from rcnav.reservoir.model import fit_model, load_model, paper_model, predict_model, save_model
-from rcnav.sim.config import RolloutConfig
-from rcnav.sim.generate import generate_batch
 
 ARCH = R.Architecture(n_neurons=40)
 
@@ -67,12 +65,9 @@ def test_save_and_load_give_the_same_model(tmp_path):
         load_model(tmp_path / "bad.npz")
 
 
-@pytest.fixture(scope="module")
-def stores(tmp_path_factory):
-    out = tmp_path_factory.mktemp("model")
-    config = RolloutConfig(world="corridor_blink", steps=24_000, chunk_steps=6_000, seed=0, start="random",
-                           full_rate=False)
-    return generate_batch(config, out, 3, backend="c", progress=False)
+@pytest.fixture
+def stores(trajectory_stores):
+    return trajectory_stores
 
 
 def test_train_save_then_predict_on_a_store(stores, tmp_path, capsys):
@@ -88,7 +83,7 @@ def test_train_save_then_predict_on_a_store(stores, tmp_path, capsys):
     # the same model in memory predicts the same classes (each store from the zero state)
     config = TrainConfig(task="events", seeds=2, neurons=30, folds=2)
     result = train(load_trajectories(stores[:2], "events"), config, model=True)
-    _, predicted = predict_model(result.model, load_trajectories(stores[2:], "events").inputs)
+    _, predicted = predict_model(result.model, load_trajectories(stores[2:3], "events").inputs)
     np.testing.assert_array_equal(saved["predicted_all"], predicted)
     np.testing.assert_array_equal(saved["predicted"], predicted[0])
     known = saved["classes"] >= 0

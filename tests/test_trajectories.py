@@ -12,8 +12,6 @@ from rcnav import reservoir as R
 from rcnav.analysis.cli import main
 from rcnav.analysis.train import TrainConfig, TrainError, load_trajectories, train
 from rcnav.reservoir.nested import grouped_bounds
-from rcnav.sim.config import RolloutConfig
-from rcnav.sim.generate import generate_batch
 
 
 def numpy_harvest(res, hyper, u) -> np.ndarray:
@@ -51,12 +49,9 @@ def test_grouped_folds_never_split_a_trajectory():
     assert grouped_bounds(600, 3, (0, 580, 590)) == [0, 580, 590, 600]   # one trajectory per fold at least
 
 
-@pytest.fixture(scope="module")
-def stores(tmp_path_factory):
-    out = tmp_path_factory.mktemp("trajectories")
-    config = RolloutConfig(world="corridor_blink", steps=24_000, chunk_steps=6_000, seed=0, start="random",
-                           full_rate=False)
-    return generate_batch(config, out, 4, backend="c", progress=False)
+@pytest.fixture
+def stores(trajectory_stores):
+    return trajectory_stores
 
 
 def test_several_stores_train_as_their_concatenation_restarted(stores):
