@@ -26,7 +26,12 @@ def digest(path: Path) -> dict:
             for f in sorted(path.rglob("*")) if f.is_file()}
 
 
-@pytest.mark.parametrize("name,start", [(w, "paper") for w in WORLDS] + [("maze64_moving", "random")])
+# maze64_moving (obstacles) in the fast subset, the other worlds and the random start in the whole suite
+CASES = [(w, "paper") if w == "maze64_moving" else pytest.param(w, "paper", marks=pytest.mark.slow) for w in WORLDS]
+CASES.append(pytest.param("maze64_moving", "random", marks=pytest.mark.slow))
+
+
+@pytest.mark.parametrize("name,start", CASES)
 def test_a_batch_in_lockstep_equals_each_seed_alone(worlds, name, start):
     world = worlds(name)
     kidnap = ((300, 2), (700, 0)) if len(world.spec.location_points) > 2 else ()
@@ -61,6 +66,7 @@ def test_lockstep_groups_cover_the_batch_evenly():
             assert len(groups) >= min(batch, workers)
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_generate_batch_writes_the_stores_of_single_runs(tmp_path):
     config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)
@@ -73,6 +79,7 @@ def test_generate_batch_writes_the_stores_of_single_runs(tmp_path):
         assert digest(tmp_path / "batch" / name) == digest(alone) == digest(paths[b])
 
 
+@pytest.mark.slow
 def test_a_regrouped_resume_runs_stores_of_unequal_progress_apart(worlds, tmp_path):
     # stores two chunks apart (two old groups, say, on a machine with other cores) in one new group
     config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)
@@ -97,6 +104,7 @@ def test_a_regrouped_resume_runs_stores_of_unequal_progress_apart(worlds, tmp_pa
         assert digest(p) == digest(q)
 
 
+@pytest.mark.slow
 def test_an_interrupted_lockstep_group_resumes_byte_identical(worlds, tmp_path):
     world = worlds("corridor_blink")
     config = RolloutConfig(world="corridor_blink", steps=1200, chunk_steps=400, seed=5)

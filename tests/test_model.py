@@ -70,6 +70,7 @@ def stores(trajectory_stores):
     return trajectory_stores
 
 
+@pytest.mark.slow
 def test_train_save_then_predict_on_a_store(stores, tmp_path, capsys):
     model_path = tmp_path / "m.npz"
     args = ["--task", "events", "--seeds", "2", "--neurons", "30", "--folds", "2", "--quiet"]

@@ -54,6 +54,7 @@ def stores(trajectory_stores):
     return trajectory_stores
 
 
+@pytest.mark.slow
 def test_several_stores_train_as_their_concatenation_restarted(stores):
     data = load_trajectories(stores, "events")
     assert data.starts == (0, 240, 480, 720) and len(data.classes) == 960
@@ -67,6 +68,7 @@ def test_several_stores_train_as_their_concatenation_restarted(stores):
     assert tested.tolist() == [220] * 4
 
 
+@pytest.mark.slow
 def test_train_cli_takes_a_folder_of_stores(stores, tmp_path, capsys):
     assert main(["train", "--data", str(stores[0].parent), "--task", "events", "--seeds", "2", "--neurons", "30",
                  "--folds", "4", "--out", str(tmp_path / "t"), "--quiet"]) == 0
@@ -83,6 +85,7 @@ def test_train_cli_takes_a_folder_of_stores(stores, tmp_path, capsys):
         load_trajectories([str(tmp_path / "none*.zarr")], "events")
 
 
+@pytest.mark.slow
 def test_held_out_trajectories_never_enter_a_fit(stores):
     config = TrainConfig(task="events", seeds=2, neurons=30, folds=3)
     data = load_trajectories(stores[:3], "events")
