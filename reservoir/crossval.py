@@ -251,8 +251,9 @@ def fit_readouts(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarr
                  task: Task) -> np.ndarray:
     """One readout per reservoir trained on all samples (no held-out fold): (S, N + 1, n_outputs).
 
-    ``hyper`` is one point (scalars). For data that fits in memory; the kidnapping test
-    trains this way on a whole dataset and tests on fresh trajectories.
+    ``hyper`` is one point (scalars), the seeds vmapped on accelerators. For data that fits in
+    memory. ``reservoir.model.paper_model`` fits the same readouts (per reservoir, with its own
+    hyperparameters, trajectory restarts and a file format; tests/test_model.py checks the two agree).
     """
     h = _point(hyper)
     with jax.enable_x64(True):
