@@ -100,12 +100,41 @@ def cmd_generate(args) -> int:
 
 def cmd_worlds(args) -> int:
     from rcnav import mjcf
-    for name in mjcf.world_names():
-        spec = mjcf.load_world(name)
-        w, h = spec.size
-        print(f"{name:16s} {w:.1f} x {h:.1f} m  {len(spec.location_points):3d} locations  "
-              f"{len(spec.events)} events  {len(spec.obstacles):2d} obstacles  {spec.paper}")
+    if not args.files:
+        for name in mjcf.world_names():
+            spec = mjcf.load_world(name)
+            w, h = spec.size
+            print(f"{name:16s} {w:.1f} x {h:.1f} m  {len(spec.location_points):3d} locations  "
+                  f"{len(spec.events)} events  {len(spec.obstacles):2d} obstacles  {spec.paper}")
+        return 0
+    for path in args.files:      # a world file is validated as it loads: an error names the file and the place
+        print(f"{path}:\n" + "\n".join("  " + line for line in world_summary(mjcf.load_world_file(path))))
     return 0
+
+
+def world_summary(spec) -> list[str]:
+    """Lines describing a world: size, location points, events, obstacles, where the robot goes."""
+    from collections import Counter
+
+    from rcnav.mjcf.reach import reach
+
+    (w, h), (rows, cols) = spec.size, spec.shape
+    floor = reach(spec)
+    area = floor.home.sum() * (spec.cell_size / floor.k) ** 2
+    kinds = Counter(o.kind for o in spec.obstacles)
+    x, y = spec.start_point
+    return ([f"name {spec.name!r}: {w:.2f} x {h:.2f} m, {rows} x {cols} cells of {spec.cell_size:g} m",
+            f"{len(spec.location_points)} location points"
+            + (f" (classes 0..{len(spec.location_points) - 1})" if spec.location_points else "")
+            + f", {len(spec.target_points)} targets: all reachable from the start",
+            f"start x {x:.2f}, y {y:.2f} m, heading {spec.robot.start_heading_deg:g} deg; robot radius "
+            f"{spec.robot.radius:g} m, speed {spec.robot.speed:g} m/s",
+            f"reachable floor (robot centre) {area:.2f} m^2; {spec.wall_islands} wall islands "
+            f"({'loops: the explorer switches sides' if spec.wall_islands else 'no loops'})",
+            f"{len(spec.events)} events"]
+            + [f"  E{e.id} {e.name!r}: {e.duration} resampled samples" for e in spec.events]
+            + [f"{len(spec.obstacles)} obstacles" + (" (" + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
+                                                     + ")" if kinds else "")])
 
 
 def cmd_show_world(args) -> int:
@@ -463,7 +492,8 @@ def parser() -> argparse.ArgumentParser:
     i.add_argument("--overwrite", action="store_true")
     i.set_defaults(run=cmd_import)
 
-    w = sub.add_parser("worlds", help="list the shipped worlds")
+    w = sub.add_parser("worlds", help="list the shipped worlds, or validate and summarise world files")
+    w.add_argument("files", nargs="*", metavar="FILE.toml", help="world files to validate and summarise")
     w.set_defaults(run=cmd_worlds)
 
     s = sub.add_parser("show-world", help="draw a world top-down (PNG)")

@@ -1,7 +1,9 @@
 """Off-screen trajectory videos (``rcnav render``): a recorded trajectory replayed from its
 poses and obstacle states, rendered with MuJoCo through OSMesa (EGL as a fallback).
 
-Each frame shows a top-down camera and/or a camera following the robot; the 17 rays
+Each frame shows a top-down camera and/or a camera following the robot, under a caption
+band (world, step, time, sample; with predictions, the true and predicted class) that
+covers nothing of the world; the 17 rays
 (cast again from the pose, coloured by the class of what they hit); the location
 points with their numbers; with predictions (``rcnav train`` writes
 ``predictions.npz``), the predicted location (green when right, red when wrong) and
@@ -36,10 +38,10 @@ class RenderConfig:
     def validate(self) -> "RenderConfig":
         if self.view not in values(View):
             raise RenderError(f"view = {self.view!r}: must be {one_of(View)}")
-        for name in ("width", "height"):  # H.264 with yuv420p needs even sizes
+        for name, low in (("width", 16), ("height", CAPTION_BAND + 16)):  # H.264 with yuv420p needs even sizes
             v = getattr(self, name)
-            if not (16 <= v <= 4096 and v % 2 == 0):
-                raise RenderError(f"{name} = {v}: must be even and in [16, 4096]")
+            if not (low <= v <= 4096 and v % 2 == 0):
+                raise RenderError(f"{name} = {v}: must be even and in [{low}, 4096]")
         if not 1 <= self.fps <= 240:
             raise RenderError(f"fps = {self.fps}: must be in [1, 240]")
         if self.stride < 1:
@@ -47,6 +49,21 @@ class RenderConfig:
         if self.start < 0 or (self.stop is not None and self.stop <= self.start):
             raise RenderError(f"time range {self.start}:{self.stop}: must be 0 <= start < stop")
         return self
+
+
+CAPTION_BAND = 40          # pixels above each view for the caption's two lines
+CAPTION_BACKGROUND = (40, 40, 40)
+
+
+def caption_band(lines: list[str], width: int) -> np.ndarray:
+    """The band drawn above a view: ``lines`` (at most two) in light text on a dark band,
+    each drawn once (RGB, CAPTION_BAND x width x 3)."""
+    import cv2
+    band = np.empty((CAPTION_BAND, width, 3), np.uint8)
+    band[:] = CAPTION_BACKGROUND
+    for k, text in enumerate(lines[:2]):
+        cv2.putText(band, text, (8, 15 + 17 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (240, 240, 240), 1, cv2.LINE_AA)
+    return band
 
 
 CLASS_BGR = {0: (150, 150, 150), 1: (217, 89, 50), 2: (51, 64, 217), 3: (26, 217, 242)}   # nothing, wall, obstacle, target
@@ -86,7 +103,7 @@ class Replay:
         self.mj = mujoco.MjData(self.model)
         self.rays = RayCaster(self.world)
         self.ray_params = host_params(self.world.params)       # for step.ray_frame, as the C backend
-        self.view = OffscreenView(self.model, config.width, config.height)
+        self.view = OffscreenView(self.model, config.width, config.height - CAPTION_BAND)
         # everything (the follow view), the static part (the top view's background, rendered
         # once) and the moving part (the top view's per-frame layer)
         self.option = _option(C, (C.GROUP_FLOOR, C.GROUP_WALL, C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT),
@@ -145,7 +162,7 @@ class Replay:
         w, h = self.spec.size
         if view == "top":
             cam.lookat[:] = (w / 2, h / 2, 0.0)
-            aspect = self.config.width / self.config.height
+            aspect = self.view.width / self.view.height
             fovy = np.radians(self.model.vis.global_.fovy)
             extent = max(h, w / aspect) * 1.08
             cam.distance = extent / 2 / np.tan(fovy / 2)
@@ -178,17 +195,23 @@ class Replay:
         scn.ngeom += 1
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixel (x, y) of world points (N, 3) in the last rendered view."""
+        """Pixel (x, y) of world points (N, 3) in the frame, as the last rendered view shows them
+        (below the caption band)."""
+        return self.project_view(points) + (0.0, CAPTION_BAND)
+
+    def project_view(self, points: np.ndarray) -> np.ndarray:
+        """Pixel (x, y) of world points (N, 3) in the last rendered view's own image."""
         cam = self.view.scene.camera[0]
         pos, fwd, up = np.array(cam.pos), np.array(cam.forward), np.array(cam.up)
         right = np.cross(fwd, up)
         v = np.asarray(points, np.float64) - pos
         z = v @ fwd
         x, y = (v @ right) * cam.frustum_near / z, (v @ up) * cam.frustum_near / z
-        half = cam.frustum_width or (cam.frustum_top - cam.frustum_bottom) / 2 * self.config.width / self.config.height
+        w, h = self.view.width, self.view.height
+        half = cam.frustum_width or (cam.frustum_top - cam.frustum_bottom) / 2 * w / h
         left, width = cam.frustum_center - half, 2 * half     # frustum_width 0: from the aspect ratio
-        px = (x - left) / width * self.config.width
-        py = (cam.frustum_top - y) / (cam.frustum_top - cam.frustum_bottom) * self.config.height
+        px = (x - left) / width * w
+        py = (cam.frustum_top - y) / (cam.frustum_top - cam.frustum_bottom) * h
         return np.stack([px, py], axis=-1)
 
     def _top_background(self, pose):
@@ -200,7 +223,7 @@ class Replay:
             rgb, depth = self.view.render(depth=True)
             rgb, depth = rgb.copy(), depth.copy()
             if len(self.points):
-                pix = self.project(np.c_[self.points, np.full(len(self.points), 0.002)])
+                pix = self.project_view(np.c_[self.points, np.full(len(self.points), 0.002)])
                 for i, (x, y) in enumerate(pix):
                     cv2.putText(rgb, str(i), (int(x) + 4, int(y) - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.3,
                                 (20, 90, 20), 1, cv2.LINE_AA)
@@ -214,6 +237,7 @@ class Replay:
         at the cost of the few moving geoms only."""
         import cv2
         row, step, sample = frame
+        lines = self.caption(frame)
         pose = self._set_state(row)
         from rcnav.sim.step import ray_frame
 
@@ -228,7 +252,6 @@ class Replay:
         for direction, d, c in zip(directions, reach, classes) if self.config.rays else ():
             b, g_, r_ = CLASS_BGR.get(int(c), (150, 150, 150))
             self._add_line(origin, origin + d * direction, (r_ / 255, g_ / 255, b / 255, 1.0))
-        right = None
         if self.predicted is not None and sample < len(self.predicted) and self.task == "location" and len(self.points):
             p = int(self.predicted[sample])
             right = p == int(self.truth[sample])
@@ -240,21 +263,23 @@ class Replay:
             cv2.copyTo(np.ascontiguousarray(rgb), nearer, frame)
         else:
             frame = self.view.render().copy()
+        if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
+            self._event_bars(frame, self.outputs[sample])
+        return np.concatenate([caption_band(lines, self.config.width), frame], axis=0)
+
+    def caption(self, frame: tuple[int, int, int]) -> list[str]:
+        """The caption lines of one frame (row, step, sample)."""
+        _, step, sample = frame
         lines = [f"{self.spec.name}  step {step}  t = {step * self.spec.timestep:.1f} s  sample {sample}"]
         if self.predicted is not None and sample < len(self.predicted):
             lines.append(f"{self.task}: true {int(self.truth[sample])}  predicted {int(self.predicted[sample])}"
-                         + ("" if right is None else ("  (right)" if right else "  (wrong)")))
-        for k, text in enumerate(lines):       # dark text on a light outline: legible on any background
-            for colour, thickness in (((255, 255, 255), 3), ((0, 0, 0), 1)):
-                cv2.putText(frame, text, (8, 18 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, thickness,
-                            cv2.LINE_AA)
-        if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
-            self._event_bars(frame, self.outputs[sample])
-        return frame
+                         + ("" if self.task != "location" or not len(self.points) else
+                            ("  (right)" if self.predicted[sample] == self.truth[sample] else "  (wrong)")))
+        return lines
 
     def _event_bars(self, frame, outputs):
         import cv2
-        h = self.config.height
+        h = self.view.height
         # bars scaled to the sequence's outputs: +-1 targets (rcnav's readout) and fisher targets
         # (the paper's, up to ~15) both fill about 60 pixels
         if getattr(self, "_bar_scale", None) is None:

@@ -149,11 +149,12 @@ class WorldSpec:
 
 # ----------------------------------------------------------------------------- parsing
 
-def _err(world: str, field: str, value: Any, why: str) -> SpecError:
+def _err(where: str, field: str, value: Any, why: str) -> SpecError:
+    """``where``: the world as the user knows it (``world file 'PATH'``, or ``world 'NAME'``)."""
     text = repr(value)
     if len(text) > 60:
         text = text[:57] + "..."
-    return SpecError(f"world {world!r}: field {field!r} = {text}: {why}")
+    return SpecError(f"{where}: field {field!r} = {text}: {why}")
 
 
 def _take(world: str, table: Any, prefix: str, fields: dict[str, type], required: set[str]) -> dict:
@@ -219,20 +220,25 @@ def _parse_layout(world: str, text: Any) -> tuple[str, ...]:
         raise _err(world, "layout", text, "needs at least 3 columns")
     if len(lines) * width > MAX_CELLS:
         raise _err(world, "layout", f"{len(lines)}x{width}", f"more than {MAX_CELLS} cells")
-    border = lines[0] + lines[-1] + "".join(line[0] + line[-1] for line in lines)
-    if set(border) != {WALL}:
-        raise _err(world, "layout", "border", "the outer ring of cells must all be walls '#'")
+    rows = len(lines)
+    for r, c in ([(0, c) for c in range(width)] + [(rows - 1, c) for c in range(width)]
+                 + [(r, 0) for r in range(rows)] + [(r, width - 1) for r in range(rows)]):
+        if lines[r][c] != WALL:
+            raise _err(world, f"layout[{r}][{c}]", lines[r][c],
+                       f"a gap in the border (row {r}, column {c}): the outer ring of cells must all be walls '#'")
     return tuple(lines)
 
 
-def parse_world(data: dict, name: str) -> WorldSpec:
-    """Builds a validated :class:`WorldSpec` from a parsed TOML table."""
-    top = _take(name, data, "", {
+def parse_world(data: dict, name: str, source: str | None = None) -> WorldSpec:
+    """Builds a validated :class:`WorldSpec` from a parsed TOML table. Errors name ``source``
+    (e.g. ``world file 'PATH'``), else the world's name, then the field and the value."""
+    top = _take(source or f"world {name!r}", data, "", {
         "name": str, "description": str, "paper": str, "cell_size": float, "timestep": float,
         "wall_height": float, "layout": str, "robot": dict, "sensors": dict, "events": list,
         "targets": dict, "obstacles": list,
     }, {"name", "cell_size", "layout"})
-    world = top.get("name", name)
+    name = top.get("name", name)
+    world = source or f"world {name!r}"
     _positive(world, "cell_size", top["cell_size"], 10.0)
     layout = _parse_layout(world, data["layout"])
     robot = RobotSpec(**_take(world, data.get("robot", {}), "robot.", {
@@ -248,8 +254,10 @@ def parse_world(data: dict, name: str) -> WorldSpec:
             raise _err(world, "robot.start_location", robot.start_location,
                        "give either an 'S' cell in the layout or robot.start_location, not both")
         if robot.start_location >= n_locations:
+            valid = f"must be in 0..{n_locations - 1}" if n_locations else "the layout has no location point 'L'"
             raise _err(world, "robot.start_location", robot.start_location,
-                       f"the layout has {n_locations} location points 'L'")
+                       f"{valid} (the layout has {n_locations} location point{'s' * (n_locations != 1)} 'L', "
+                       "numbered in reading order)")
     elif starts != 1:
         raise _err(world, "layout", f"{starts} 'S' cells",
                    "needs exactly one robot start 'S' (or robot.start_location)")
@@ -308,11 +316,11 @@ def parse_world(data: dict, name: str) -> WorldSpec:
         obstacles.append(ObstacleSpec(**f))
 
     spec = WorldSpec(
-        name=world, description=top.get("description", ""), paper=top.get("paper", ""),
+        name=name, description=top.get("description", ""), paper=top.get("paper", ""),
         cell_size=top["cell_size"], layout=layout, robot=robot, sensors=sensors,
         timestep=timestep, wall_height=wall_height, events=tuple(events), targets=targets,
         obstacles=tuple(obstacles))
-    _check_geometry(spec)
+    _check_geometry(spec, world)
     return spec
 
 
@@ -322,9 +330,8 @@ def _list(world: str, field: str, value: Any) -> list:
     return value
 
 
-def _check_geometry(spec: WorldSpec) -> None:
-    """Points that must lie on the floor do."""
-    world = spec.name
+def _check_geometry(spec: WorldSpec, world: str) -> None:
+    """Points that must lie on the floor do, and the robot can reach them."""
     for i, e in enumerate(spec.events):
         for key in ("p0", "p1"):
             p = getattr(e, key)
@@ -335,11 +342,40 @@ def _check_geometry(spec: WorldSpec) -> None:
             p = getattr(o, key)
             if spec.is_wall(*p):
                 raise _err(world, f"obstacles[{i}].{key}", list(p), "lies in a wall or outside the world")
+    problem = next(iter(unreachable(spec)), None)
+    if problem is not None:
+        raise _err(world, *problem)
+
+
+def unreachable(spec: WorldSpec) -> list[tuple[str, Any, str]]:
+    """(field, value, why) of every start, location point and target the robot cannot reach
+    from its start, its radius counted (:mod:`rcnav.mjcf.reach`); empty for a sound world."""
+    from .reach import reach
+
+    rows, cols = spec.shape
+    if spec.robot.start_location >= 0:
+        field, value = "robot.start_location", spec.robot.start_location
+        r, c = spec.cells(LOCATION)[spec.robot.start_location]
+    else:
+        (r, c), value = spec.cells(START)[0], START
+        field = f"layout[{r}][{c}]"
     x, y = spec.start_point
-    r = spec.robot.radius
-    for dx, dy in ((r, 0), (-r, 0), (0, r), (0, -r)):
-        if spec.is_wall(x + dx, y + dy):
-            raise _err(world, "robot.radius", r, f"the robot at its start ({x:.2f}, {y:.2f}) touches a wall")
+    where = f"the start (row {r}, column {c}; x {x:.2f}, y {y:.2f} m)"
+    if all(spec.layout[r + dr][c + dc] == WALL for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))):
+        return [(field, value, f"{where} is enclosed by walls on all four sides: the robot cannot move")]
+    floor = reach(spec)
+    if not floor.fits(x, y):
+        return [("robot.radius", spec.robot.radius, f"the robot at {where} touches a wall")]
+    out = []
+    for char, what in ((LOCATION, "location point"), (TARGET, "target")):
+        for i, (r, c) in enumerate(spec.cells(char)):
+            x, y = spec.cell_centre(r, c)
+            if not floor.reaches(x, y):
+                out.append((f"layout[{r}][{c}]", char,
+                            f"{what} {i} (row {r}, column {c}; x {x:.2f}, y {y:.2f} m) cannot be reached from "
+                            f"the start: walled off, or behind passages narrower than the robot "
+                            f"({2 * spec.robot.radius:.2f} m)"))
+    return out
 
 
 def spec_from_dict(d: dict) -> WorldSpec:
@@ -372,4 +408,4 @@ def load_world_file(path: str | Path) -> WorldSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"world file {str(path)!r}: not valid TOML ({exc})") from None
-    return parse_world(data, path.stem)
+    return parse_world(data, path.stem, source=f"world file {str(path)!r}")

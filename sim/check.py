@@ -86,6 +86,8 @@ def check_store(path: str | Path) -> CheckReport:
         problems.append("marked complete but resume carry files are left")
 
     rollout = "world" in attrs           # a simulator's store; otherwise imported (inputs and labels)
+    if rollout:
+        problems += _world_problems(attrs["world"])
     groups = {"resampled": committed // factor}
     if attrs.get("full_rate"):
         groups["full"] = committed
@@ -116,6 +118,18 @@ def check_store(path: str | Path) -> CheckReport:
     summary = (f"{committed} steps, {', '.join(f'{g} {n} rows' for g, n in groups.items())}; "
                f"{chunks_read} chunks decoded and checksummed")
     return CheckReport(path, problems, summary)
+
+
+def _world_problems(saved) -> list[str]:
+    """The store's own world: every location point and target its robot can reach (a class the
+    robot can never visit makes a dataset whose labels cannot cover the world)."""
+    from rcnav.mjcf.spec import unreachable, spec_from_dict
+
+    try:
+        spec = spec_from_dict(saved)
+    except (KeyError, TypeError, ValueError) as exc:
+        return [f"attrs['rcnav']['world'] cannot be read as a world ({type(exc).__name__}: {exc})"]
+    return [f"world {spec.name!r}: field {field!r} = {value!r}: {why}" for field, value, why in unreachable(spec)]
 
 
 def _check_array(array, key: str, name: str, group: str, rows: int, attrs: dict, rollout: bool,

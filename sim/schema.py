@@ -27,19 +27,29 @@ class Field(NamedTuple):
                                # circular mean of its heading; majority: the block's most frequent label
     bounds: tuple[float, float] | Literal["label"] | None   # inclusive range; label: by the world
     reservoir_input: bool = False
+    meaning: str = ""          # one control step's value (the README's table and each array's attrs)
 
 
 SCHEMA: dict[str, Field] = {
-    "inputs": Field("", "float32", ("input",), "inputs", None),
-    "distance": Field("float32", "float32", ("ray",), "mean", (0.0, 1.0), reservoir_input=True),
-    "colour": Field("float32", "float32", ("ray",), "mean", (0.0, 1.0), reservoir_input=True),
-    "contact": Field("uint8", "float32", ("ray",), "mean", (0.0, 1.0)),
-    "steering": Field("float32", "float32", (), "mean", (0.0, 1.0), reservoir_input=True),
-    "pose": Field("float32", "float32", ("pose_component",), "heading", None),
-    "location": Field("int16", "int16", (), "majority", "label"),
-    "event": Field("int8", "int8", (), "majority", "label"),
-    "obstacles": Field("float32", "float32", ("obstacle", "obstacle_state"), "mean", None),
-    "targets": Field("uint8", "float32", ("target",), "mean", (0.0, 1.0)),
+    "inputs": Field("", "float32", ("input",), "inputs", None,
+                    meaning="the reservoir inputs: 17 distances, 17 colours, steering"),
+    "distance": Field("float32", "float32", ("ray",), "mean", (0.0, 1.0), reservoir_input=True,
+                      meaning="distance from the rim over the sensor range, noisy, in [0, 1]; 1 = nothing in range"),
+    "colour": Field("float32", "float32", ("ray",), "mean", (0.0, 1.0), reservoir_input=True,
+                    meaning="class code of what the ray hits: 0 nothing, 1/3 wall, 2/3 obstacle, 1 target"),
+    "contact": Field("uint8", "float32", ("ray",), "mean", (0.0, 1.0),
+                     meaning="touch sensor at each of the 17 positions: 1 while touching"),
+    "steering": Field("float32", "float32", (), "mean", (0.0, 1.0), reservoir_input=True,
+                      meaning="steering adjustment, -15..+15 degrees mapped to [0, 1]"),
+    "pose": Field("float32", "float32", ("pose_component",), "heading", None,
+                  meaning="x, y [m], heading [rad]"),
+    "location": Field("int16", "int16", (), "majority", "label",
+                      meaning="nearest reachable location point, -1 where the world has none"),
+    "event": Field("int8", "int8", (), "majority", "label", meaning="0 = no event, 1..n: the event's label"),
+    "obstacles": Field("float32", "float32", ("obstacle", "obstacle_state"), "mean", None,
+                       meaning="x, y [m], visible (1/0) of each dynamic obstacle"),
+    "targets": Field("uint8", "float32", ("target",), "mean", (0.0, 1.0),
+                     meaning="1 while a target is in its place"),
 }
 RECORDED = tuple(name for name, f in SCHEMA.items() if f.full)          # agent.StepRecord's fields
 INPUTS = tuple(name for name, f in SCHEMA.items() if f.reservoir_input)  # concatenated in this order
@@ -82,3 +92,19 @@ def record_shapes(sizes: dict[str, int]) -> dict[str, tuple[int, ...]]:
 def reservoir_inputs(xp, readings: dict):
     """The reservoir's inputs from the readings (the ``INPUTS`` arrays, concatenated)."""
     return xp.concatenate([readings[n] if SCHEMA[n].dims else readings[n][..., None] for n in INPUTS], axis=-1)
+
+
+RESAMPLED_RULE = {
+    "inputs": "distance, colour and steering resampled, side by side",
+    "mean": "the mean of each block of resample_factor steps (a fraction for codes and flags)",
+    "heading": "the block mean of x and y and the circular mean of the heading",
+    "majority": "the block's most frequent value (the smallest on a tie)",
+}
+
+
+def description(name: str, group: str) -> str:
+    """What array ``name`` of store group ``group`` ('full' or 'resampled') holds, as computed."""
+    field = SCHEMA[name]
+    if group == "full" or field.rule == "inputs":
+        return field.meaning
+    return f"{RESAMPLED_RULE[field.rule]} of: {field.meaning}"

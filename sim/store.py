@@ -41,7 +41,7 @@ import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
 from rcnav.errors import RcnavError
 
-from .schema import FILL, SCHEMA
+from .schema import FILL, SCHEMA, description
 
 MARKER = "rcnav_commit.json"
 CARRY = "rcnav_carry_{:06d}.npz"
@@ -184,7 +184,8 @@ class StoreWriter:
                 self.arrays[group_name, name] = group.create_array(
                     name, shape=shape, chunks=chunk_shape(chunk, shape), dtype=dtype,
                     fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
-                    dimension_names=("time",) + extra, config=ARRAY_CONFIG)
+                    dimension_names=("time",) + extra, config=ARRAY_CONFIG,
+                    attributes={"description": description(name, group_name)})
         self.committed = 0
         _write_json_atomic(self.path / MARKER, self._marker(False))
 
@@ -359,7 +360,8 @@ def write_label_store(path: str | Path, inputs: np.ndarray, labels: dict[str, np
         dtype = ARRAYS[name][1]
         group.create_array(name, shape=data.shape, chunks=chunk_shape(chunk, data.shape), dtype=dtype,
                            fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
-                           dimension_names=("time",) + ARRAYS[name][2], config=ARRAY_CONFIG)[:] = data.astype(dtype)
+                           dimension_names=("time",) + ARRAYS[name][2], config=ARRAY_CONFIG,
+                           attributes={"description": description(name, "resampled")})[:] = data.astype(dtype)
     _write_json_atomic(tmp / MARKER, {"committed_steps": n, "steps": n, "chunk_steps": n, "complete": True,
                                       "schema_version": SCHEMA_VERSION, "physics_resets": []})
     if path.exists():

@@ -79,6 +79,18 @@ CASES = [
      {"w.toml": world(f'layout = "{GOOD_LAYOUT}"\n[sensors]\nrange = nan')}, r"sensors.range"),
     (GEN + ["--world", "{d}/w.toml"],
      {"w.toml": world(f'layout = "{GOOD_LAYOUT}"\nevents = "none"')}, r"events"),
+    # world files whose places the robot cannot use: the error names the file and the row/column or field
+    (GEN + ["--world", "{d}/w.toml"], {"w.toml": world('layout = "###.#\\n#S.L#\\n#####"')},
+     r"world file '[^']*w\.toml': field 'layout\[0\]\[3\]' = '\.': a gap in the border \(row 0, column 3\)"),
+    (GEN + ["--world", "{d}/w.toml"],
+     {"w.toml": world('layout = "#####\\n#..L#\\n#...#\\n#####"\n[robot]\nstart_location = 1')},
+     r"world file '[^']*w\.toml': field 'robot.start_location' = 1: must be in 0\.\.0"),
+    (GEN + ["--world", "{d}/w.toml"], {"w.toml": world('layout = "#####\\n#S#L#\\n#####"')},
+     r"world file '[^']*w\.toml': field 'layout\[1\]\[1\]' = 'S': the start .* enclosed by walls"),
+    (GEN + ["--world", "{d}/w.toml"], {"w.toml": world('layout = "######\\n#S.#L#\\n######"')},
+     r"world file '[^']*w\.toml': field 'layout\[1\]\[4\]' = 'L': location point 0 .* cannot be reached"),
+    (["worlds", "{d}/w.toml"], {"w.toml": world('layout = "######\\n#S.#T#\\n######"')},
+     r"world file '[^']*w\.toml': field 'layout\[1\]\[4\]' = 'T': target 0 .* cannot be reached"),
     # rollout config files (the command line gives no --steps: the file's value counts)
     (CONF, {"c.toml": "[rollout]\nsteps = 200\nspeed = 3"}, r"'speed'"),
     (CONF, {"c.toml": '[rollout]\nsteps = "many"'}, r"'steps' = 'many'"),

@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -13,6 +14,17 @@ def test_worlds_lists_the_five(capsys):
     out = capsys.readouterr().out
     for name in ("corridor", "corridor_blink", "maze64", "symmetric29", "maze64_moving"):
         assert name in out
+
+
+def test_worlds_summarises_a_world_file(capsys):
+    from rcnav.mjcf.worlds import __file__ as folder
+
+    path = str(Path(folder).parent / "maze64_moving.toml")
+    assert main(["worlds", path]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == f"{path}:" and "6.60 x 6.60 m, 33 x 33 cells of 0.2 m" in out[1]
+    assert "64 location points (classes 0..63), 0 targets: all reachable from the start" in out[2]
+    assert out[-1].strip() == "11 obstacles (11 patrol)"
 
 
 def test_show_and_export_world(tmp_path):

@@ -97,25 +97,50 @@ def test_bad_input(stores, tmp_path, capsys, monkeypatch):
 def test_top_view_composite_equals_a_full_render(stores):
     """The top view draws its moving layer over a background rendered once, by depth: the
     pixels must be those of rendering the whole scene each frame."""
-    from rcnav.analysis.render import RenderConfig, Replay
+    from rcnav.analysis.render import CAPTION_BAND, RenderConfig, Replay
 
     replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="top", rays=False))
     try:
         for k in (0, 200, 399):
-            fast = replay.frame(k)
+            fast = replay.frame(k)[CAPTION_BAND:]            # the view below the caption band
             row, step, sample = replay.frames[k]
             pose = replay._set_state(row)
             replay.view.update_scene(replay.mj, replay._camera("top", pose), replay.option)
             full = replay.view.render().astype(int)
             differs = np.abs(fast.astype(int) - full).max(axis=-1) > 40
-            # the caption and the location numbers are OpenCV overlays of the video frame only
-            differs[:40] = False
-            pix = replay.project(np.c_[replay.points, np.full(len(replay.points), 0.002)]).astype(int)
+            # the location numbers are OpenCV overlays of the video frame only
+            pix = replay.project_view(np.c_[replay.points, np.full(len(replay.points), 0.002)]).astype(int)
             for x, y in pix:
                 differs[y - 14:y, x:x + 22] = False
             assert differs.mean() < 1e-4, (k, differs.mean(), np.argwhere(differs)[:10])
             x, y, _ = replay.data["pose"][row]
-            px, py = replay.project(np.array([[x, y, replay.spec.robot.radius]]))[0].round().astype(int)
+            px, py = replay.project_view(np.array([[x, y, replay.spec.robot.radius]]))[0].round().astype(int)
             assert not differs[py - 8:py + 9, px - 8:px + 9].any()        # the robot itself
+    finally:
+        replay.close()
+
+
+@pytest.mark.parametrize("view", ["top", "follow", "both"])
+def test_captions_are_drawn_once_in_a_band_above_the_world(stores, view):
+    """Every caption of every view: the band of a rendered frame equals its caption drawn once
+    on the band's background (no second text under it, e.g. a thick outline that OpenCV spaces
+    wider than the text), and the world is drawn below the band only."""
+    from rcnav.analysis.render import CAPTION_BAND, RenderConfig, Replay, caption_band
+
+    replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view=view), stores / "train")
+    try:
+        width = replay.config.width
+        for k in (0, 77, 399):
+            frame = replay.frame(k)
+            lines = replay.caption(replay.frames[k])
+            assert len(lines) == 2 and lines[1].startswith("location: true ")
+            expected = caption_band(lines, width)
+            for v in range(frame.shape[1] // width):          # each view of the frame
+                band = frame[:CAPTION_BAND, v * width:(v + 1) * width]
+                np.testing.assert_array_equal(band, expected)
+                assert (band != expected[0, 0]).any(axis=-1).mean() > 0.02      # the text is there
+            other = caption_band([lines[0], lines[1] + "x"], width)
+            assert (other != expected).any()                  # a different caption is a different band
+            assert frame[CAPTION_BAND:].std() > 20            # the world, below
     finally:
         replay.close()

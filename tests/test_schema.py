@@ -39,3 +39,26 @@ def test_a_rollout_records_every_row_with_its_dtype_and_shape(worlds):
     for name in schema.INPUTS:
         np.testing.assert_array_equal(inputs[:, schema.input_columns(name)],
                                       chunk.resampled[name].reshape(len(inputs), -1))
+
+
+def test_readme_and_store_attrs_describe_every_array_as_computed(tmp_path):
+    """The README's dataset table and each array's Zarr attributes say what the schema says."""
+    from pathlib import Path
+
+    import zarr
+
+    from rcnav.sim.generate import generate
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for name, field in schema.SCHEMA.items():
+        row = next(line for line in readme.splitlines() if line.startswith(f"| `{name}` |"))
+        assert f"| {field.meaning} |" in row, (name, row)
+    assert schema.description("colour", "full") == schema.SCHEMA["colour"].meaning
+    assert schema.description("colour", "resampled").startswith("the mean of each block of resample_factor steps")
+    assert schema.description("location", "resampled").startswith("the block's most frequent value")
+    path = generate(RolloutConfig(world="corridor", steps=200, chunk_steps=100, full_rate=True), tmp_path / "s.zarr",
+                    progress=False)
+    root = zarr.open_group(str(path), mode="r")
+    for group in ("full", "resampled"):
+        for name in root[group].array_keys():
+            assert root[f"{group}/{name}"].attrs["description"] == schema.description(name, group), (group, name)

@@ -90,3 +90,72 @@ def test_bad_files(tmp_path):
         mjcf.load_world_file(empty)
     with pytest.raises(SpecError, match="unknown"):
         mjcf.load_world("no-such-world")
+
+
+# Two 0.6 m rooms (cells of 0.2 m) joined by a one-cell (0.2 m) passage: the robot (0.2 m
+# across) cannot pass it, so the location point in the right-hand room is unreachable.
+NARROW = """
+#########
+#...#...#
+#.S.#.L.#
+#.......#
+#########
+"""
+WIDE = NARROW.replace("#.S.#.L.#", "#.S...L.#")
+
+
+@pytest.mark.parametrize("layout, extra, field, words", [
+    ("###.#\n#S.L#\n#####", {}, "layout[0][3]", "row 0, column 3"),
+    ("#####\n#S#L#\n#####", {}, "layout[1][1]", "enclosed by walls on all four sides"),
+    ("######\n#S.#L#\n######", {}, "layout[1][4]", "location point 0 (row 1, column 4"),
+    ("######\n#S.#T#\n######", {}, "layout[1][4]", "target 0 (row 1, column 4"),
+    ("#####\n#..L#\n#...#\n#####", {"robot": {"start_location": 1}}, "robot.start_location", "must be in 0..0"),
+    (NARROW, {"cell_size": 0.2}, "layout[2][6]", "narrower than the robot (0.20 m)"),
+])
+def test_world_file_errors_name_the_file_and_the_place(tmp_path, layout, extra, field, words):
+    path = tmp_path / "sub" / "mine.toml"
+    path.parent.mkdir()
+    robot = "".join(f"{k} = {v}\n" for k, v in extra.get("robot", {}).items())
+    path.write_text(f'name = "w"\ncell_size = {extra.get("cell_size", 0.5)}\nlayout = """\n{layout.strip()}\n"""\n'
+                    + (f"[robot]\n{robot}" if robot else ""))
+    with pytest.raises(SpecError) as err:
+        mjcf.load_world_file(path)
+    message = str(err.value)
+    assert message.startswith(f"world file {str(path)!r}: field '{field}'"), message
+    assert words in message and "\n" not in message
+
+
+def test_reachability_counts_the_robot_radius():
+    from rcnav.mjcf.reach import reach
+
+    wide = parse_world(table(layout=WIDE, cell_size=0.2), "w")
+    floor = reach(wide)
+    assert floor.reaches(*wide.location_points[0]) and floor.fits(*wide.start_point)
+    assert not floor.fits(0.25, 0.5)                 # 0.05 m from the left wall: the body would touch it
+    for name in mjcf.world_names():                  # every shipped point is reachable
+        spec = mjcf.load_world(name)
+        assert all(reach(spec).reaches(*p) for p in spec.location_points + spec.target_points), name
+
+
+def test_check_reports_a_store_world_with_unreachable_points():
+    import dataclasses
+    import json
+
+    from rcnav.sim.check import _world_problems
+
+    good = parse_world(table(layout=WIDE, cell_size=0.2), "w")
+    assert _world_problems(json.loads(json.dumps(dataclasses.asdict(good)))) == []
+    walled = dataclasses.replace(good, layout=tuple(NARROW.strip().splitlines()))    # as an old store may hold
+    problems = _world_problems(json.loads(json.dumps(dataclasses.asdict(walled))))
+    assert len(problems) == 1 and "'layout[2][6]'" in problems[0] and "cannot be reached" in problems[0]
+
+
+def test_the_readme_layout_example_loads(tmp_path):
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    block = readme.split("### Layout format", 1)[1].split("```toml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "my_world.toml"
+    path.write_text("\n".join(line for line in block.splitlines() if not line.startswith("[")))  # tables as comments
+    spec = mjcf.load_world_file(path)
+    assert len(spec.location_points) == 2 and len(spec.target_points) == 1
