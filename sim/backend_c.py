@@ -25,7 +25,6 @@ from . import agent as A
 from . import schema
 from .carry import CARRY_FIELDS, BatchChunk, from_carry, to_carry
 from .config import RolloutConfig
-from .noise import block_noise, rollout_key
 from .params import host_params
 from .resample import resample_records
 from .start import start_pose
@@ -198,6 +197,8 @@ def rollout_c_batch(world: SimWorld, config: RolloutConfig, batch: int, start_ch
                                                    for b in range(batch)]
     for b, d in enumerate(datas):
         reset(world, d, None if starts is None else starts[b])
+    from .noise import block_noise, rollout_key      # JAX: imported by rollouts only (a replay needs none)
+
     keys = [rollout_key(config.seed + b) for b in range(batch)]
     if carries is not None:
         restored = [restore_carry(d, carry) for d, carry in zip(datas, carries)]
