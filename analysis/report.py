@@ -263,8 +263,11 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
              "## Targets", "", "| target | met | measured |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else '**no**'} | {value} |" for name, ok, value in checks]
     lines += ["", "## Figures", "",
-              "- Figure 3 (events, exp. 1-2): " + f"![]({Path(figures['figure3']).name})",
-              "- Figure 4 (occupancy grids, exp. 3-5): " + f"![]({Path(figures['figure4']).name})",
+              "- Figure 3 (events, exp. 1-2: true against predicted event over the first samples of test "
+              "fold 0, and event 1's output against its target): " + f"![]({Path(figures['figure3']).name})",
+              "- Figure 4 (localisation, exp. 3-5: a line from each wrong test sample's true position to its "
+              "predicted point on test fold 0, and the test error per true location over all folds): "
+              + f"![]({Path(figures['figure4']).name})",
               "- Figure 5 (kidnapping): " + f"![]({Path(figures['figure5']).name})", ""]
     if videos:
         lines += ["## Videos", "",

@@ -99,7 +99,7 @@ class RolloutConfig:
                 raise ConfigError(f"config field 'controller' = {ctrl!r}: must be a table")
             unknown = sorted(set(ctrl) - set(ControllerParams._fields))
             if unknown:
-                raise ConfigError(f"config field 'controller.{unknown[0]}': unknown "
+                raise ConfigError(f"config field {'controller.' + unknown[0]!r}: unknown "
                                   f"(known: {', '.join(ControllerParams._fields)})")
             data["controller"] = ControllerParams(**ctrl)
         if isinstance(data.get("kidnap"), list):
