@@ -57,22 +57,15 @@ def _states(res, hyper, u, resets):
     return harvest(res, hyper, u, resets=resets)[0]
 
 
-def _groups(hyper: Hyperparameters) -> dict:
-    """Reservoir indices by their (scalar) hyperparameters: harvested together."""
-    out: dict = {}
-    for s in range(len(np.asarray(hyper.spectral_radius))):
-        point = Hyperparameters(*(float(np.asarray(v)[s]) for v in hyper))
-        out.setdefault(point, []).append(s)
-    return out
-
-
 def _harvest_each(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts):
     """Yields (seed, states (T, N)) for every reservoir at its own hyperparameters."""
-    from .nested import resets_of
+    from .nested import group_seeds, resets_of
 
     resets = resets_of(len(inputs), tuple(starts))
     u = jnp.asarray(inputs, jnp.float32)
-    for point, seeds in _groups(hyper).items():
+    points = [Hyperparameters(*(float(np.asarray(v)[s]) for v in hyper))
+              for s in range(len(np.asarray(hyper.spectral_radius)))]
+    for point, seeds in group_seeds(points).items():
         h = _point(point)
         for s in seeds:
             r = jax.tree.map(lambda x: x[s], res)

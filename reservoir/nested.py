@@ -402,31 +402,43 @@ def selected_point(result: NestedResult, hyper: Hyperparameters, point: int, see
     return base._replace(**result.reservoir_candidates[point][int(result.reservoir_chosen[point, seed, fold])])
 
 
+def group_seeds(points) -> dict:
+    """Reservoir indices by their (scalar) hyperparameters, in order of first appearance:
+    the reservoirs of one group are harvested together (one compiled program)."""
+    out: dict = {}
+    for s, point in enumerate(points):
+        out.setdefault(point, []).append(s)
+    return out
+
+
+def fold_outputs(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
+                 task: Task, point: int, fold: int, starts: tuple[int, ...] = (0,)) -> tuple[np.ndarray, np.ndarray]:
+    """Outputs (S, T, n_classes) and classes (S, T) of outer fold ``fold``'s selected readouts
+    (each reservoir at the hyperparameters and decision it chose) over all of ``inputs``."""
+    from .crossval import predict
+
+    n_seeds = result.readouts.shape[1]
+    out = np.zeros((n_seeds, len(inputs), result.readouts.shape[-1]), np.float64)
+    points = [selected_point(result, hyper, point, s, fold) for s in range(n_seeds)]
+    for h, seeds in group_seeds(points).items():
+        picked = jax.tree.map(lambda x: x[np.asarray(seeds)], reservoirs)
+        out[seeds], _ = predict(picked, h, inputs, result.readouts[point, seeds, fold], Task(task.n_classes, False),
+                                starts)
+    picks = [result.candidates[int(i)] for i in result.chosen[point, :, fold]]
+    classes = np.stack([np.asarray(decide(o, p["decision"], p["threshold"], task)) for o, p in zip(out, picks)])
+    return out, classes
+
+
 def selected_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
                          inputs: np.ndarray, task: Task, point: int = 0, starts: tuple[int, ...] = (0,)
                          ) -> tuple[np.ndarray, np.ndarray]:
     """Cross-validated outputs (S, T, n_classes) and classes (S, T) of the selected readout at
     grid point ``point``: each sample scored by its outer fold's readout and decision."""
-    from .crossval import predict
-
     bounds = result.layout.bounds()
-    n_seeds = result.readouts.shape[1]
-    outs, classes = [], []
-    for k in range(result.layout.n_folds):
-        out = np.zeros((n_seeds, len(inputs), result.readouts.shape[-1]), np.float64)
-        by_point: dict = {}
-        for s in range(n_seeds):             # seeds scored with the same hyperparameters together
-            by_point.setdefault(selected_point(result, hyper, point, s, k), []).append(s)
-        for h, seeds in by_point.items():
-            picked = jax.tree.map(lambda x: x[np.asarray(seeds)], reservoirs)
-            out[seeds], _ = predict(picked, h, inputs, result.readouts[point, seeds, k], Task(task.n_classes, False),
-                                    starts)
-        out = out[:, bounds[k]:bounds[k + 1]]
-        picks = [result.candidates[int(i)] for i in result.chosen[point, :, k]]
-        cls = np.stack([np.asarray(decide(o, p["decision"], p["threshold"], task)) for o, p in zip(out, picks)])
-        outs.append(out)
-        classes.append(cls)
-    return np.concatenate(outs, axis=1), np.concatenate(classes, axis=1)
+    parts = [fold_outputs(result, reservoirs, hyper, inputs, task, point, k, starts)
+             for k in range(result.layout.n_folds)]
+    return (np.concatenate([o[:, a:b] for (o, _), a, b in zip(parts, bounds[:-1], bounds[1:])], axis=1),
+            np.concatenate([c[:, a:b] for (_, c), a, b in zip(parts, bounds[:-1], bounds[1:])], axis=1))
 
 
 def held_out_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyperparameters,
@@ -437,21 +449,11 @@ def held_out_predictions(result: NestedResult, reservoirs: Reservoir, hyper: Hyp
     never seen by any fit: (selected, paper)."""
     from .crossval import predict
 
-    n_folds, n_seeds = result.layout.n_folds, result.readouts.shape[1]
-    selected = np.zeros((n_folds, n_seeds, len(inputs)), np.int64)
-    paper = np.zeros_like(selected)
     base = Hyperparameters(*(float(np.asarray(v)[point]) for v in as_grid(hyper)))
-    for k in range(n_folds):
-        by_point: dict = {}
-        for s in range(n_seeds):
-            by_point.setdefault(selected_point(result, hyper, point, s, k), []).append(s)
-        for h, seeds in by_point.items():
-            picked = jax.tree.map(lambda x: x[np.asarray(seeds)], reservoirs)
-            out, _ = predict(picked, h, inputs, result.readouts[point, seeds, k], Task(task.n_classes, False), starts)
-            for i, s in enumerate(seeds):
-                pick = result.candidates[int(result.chosen[point, s, k])]
-                selected[k, s] = np.asarray(decide(out[i], pick["decision"], pick["threshold"], task))
-        _, paper[k] = predict(reservoirs, base, inputs, result.paper_readouts[point, :, k], task, starts)
+    selected = np.stack([fold_outputs(result, reservoirs, hyper, inputs, task, point, k, starts)[1]
+                         for k in range(result.layout.n_folds)]).astype(np.int64)
+    paper = np.stack([predict(reservoirs, base, inputs, result.paper_readouts[point, :, k], task, starts)[1]
+                      for k in range(result.layout.n_folds)]).astype(np.int64)
     return selected, paper
 
 
