@@ -121,12 +121,14 @@ def world_summary(spec) -> list[str]:
     (w, h), (rows, cols) = spec.size, spec.shape
     floor = reach(spec)
     area = floor.home.sum() * (spec.cell_size / floor.k) ** 2
+    points = sum(floor.enters(r, c) for r, c in spec.cells("L"))
+    targets = sum(floor.within(x, y, spec.targets.capture_radius) for x, y in spec.target_points)
     kinds = Counter(o.kind for o in spec.obstacles)
     x, y = spec.start_point
     return ([f"name {spec.name!r}: {w:.2f} x {h:.2f} m, {rows} x {cols} cells of {spec.cell_size:g} m",
             f"{len(spec.location_points)} location points"
             + (f" (classes 0..{len(spec.location_points) - 1})" if spec.location_points else "")
-            + f", {len(spec.target_points)} targets: all reachable from the start",
+            + f", {len(spec.target_points)} targets; reachable from the start: {points} points, {targets} targets",
             f"start x {x:.2f}, y {y:.2f} m, heading {spec.robot.start_heading_deg:g} deg; robot radius "
             f"{spec.robot.radius:g} m, speed {spec.robot.speed:g} m/s",
             f"reachable floor (robot centre) {area:.2f} m^2; {spec.wall_islands} wall islands "

@@ -195,8 +195,9 @@ class Replay:
         scn.ngeom += 1
 
     def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixel (x, y) of world points (N, 3) in the frame, as the last rendered view shows them
-        (below the caption band)."""
+        """Pixel (x, y) of world points (N, 3) in a frame of one view, as the last rendered view
+        shows them (below the caption band; with ``view="both"`` the follow view's x is offset
+        by ``width``)."""
         return self.project_view(points) + (0.0, CAPTION_BAND)
 
     def project_view(self, points: np.ndarray) -> np.ndarray:

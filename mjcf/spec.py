@@ -348,8 +348,10 @@ def _check_geometry(spec: WorldSpec, world: str) -> None:
 
 
 def unreachable(spec: WorldSpec) -> list[tuple[str, Any, str]]:
-    """(field, value, why) of every start, location point and target the robot cannot reach
-    from its start, its radius counted (:mod:`rcnav.mjcf.reach`); empty for a sound world."""
+    """(field, value, why) of a start the robot cannot move from, and of every location point
+    whose cell the robot's centre cannot enter and every target it cannot come within the
+    capture radius of, from its start, its radius counted (:mod:`rcnav.mjcf.reach`); empty
+    for a sound world."""
     from .reach import reach
 
     rows, cols = spec.shape
@@ -367,10 +369,13 @@ def unreachable(spec: WorldSpec) -> list[tuple[str, Any, str]]:
     if not floor.fits(x, y):
         return [("robot.radius", spec.robot.radius, f"the robot at {where} touches a wall")]
     out = []
-    for char, what in ((LOCATION, "location point"), (TARGET, "target")):
+    # a location point is reached when the robot's centre can enter its cell; a target when
+    # the robot's centre can come within the capture radius of it (what capturing it takes)
+    for char, what, reached in ((LOCATION, "location point", lambda r, c, x, y: floor.enters(r, c)),
+                                (TARGET, "target", lambda r, c, x, y: floor.within(x, y, spec.targets.capture_radius))):
         for i, (r, c) in enumerate(spec.cells(char)):
             x, y = spec.cell_centre(r, c)
-            if not floor.reaches(x, y):
+            if not reached(r, c, x, y):
                 out.append((f"layout[{r}][{c}]", char,
                             f"{what} {i} (row {r}, column {c}; x {x:.2f}, y {y:.2f} m) cannot be reached from "
                             f"the start: walled off, or behind passages narrower than the robot "

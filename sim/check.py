@@ -127,9 +127,10 @@ def _world_problems(saved) -> list[str]:
 
     try:
         spec = spec_from_dict(saved)
-    except (KeyError, TypeError, ValueError) as exc:
+        problems = unreachable(spec)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:   # a damaged copy
         return [f"attrs['rcnav']['world'] cannot be read as a world ({type(exc).__name__}: {exc})"]
-    return [f"world {spec.name!r}: field {field!r} = {value!r}: {why}" for field, value, why in unreachable(spec)]
+    return [f"world {spec.name!r}: field {field!r} = {value!r}: {why}" for field, value, why in problems]
 
 
 def _check_array(array, key: str, name: str, group: str, rows: int, attrs: dict, rollout: bool,

@@ -102,9 +102,16 @@ RESAMPLED_RULE = {
 }
 
 
-def description(name: str, group: str) -> str:
-    """What array ``name`` of store group ``group`` ('full' or 'resampled') holds, as computed."""
+IMPORTED = {"inputs": "the reservoir inputs, one row per sample", "event": "0 = no event, 1..n: the event's label",
+            "location": "location class, -1 where unknown"}
+
+
+def description(name: str, group: str, imported: bool = False) -> str:
+    """What array ``name`` of store group ``group`` ('full' or 'resampled') holds, as computed;
+    ``imported``: a store of ``rcnav import`` (inputs and labels as given, not simulated)."""
     field = SCHEMA[name]
+    if imported:
+        return f"as imported (rcnav import), not simulated: {IMPORTED[name]}"
     if group == "full" or field.rule == "inputs":
         return field.meaning
     return f"{RESAMPLED_RULE[field.rule]} of: {field.meaning}"

@@ -361,7 +361,8 @@ def write_label_store(path: str | Path, inputs: np.ndarray, labels: dict[str, np
         group.create_array(name, shape=data.shape, chunks=chunk_shape(chunk, data.shape), dtype=dtype,
                            fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
                            dimension_names=("time",) + ARRAYS[name][2], config=ARRAY_CONFIG,
-                           attributes={"description": description(name, "resampled")})[:] = data.astype(dtype)
+                           attributes={"description": description(name, "resampled", imported=True)}
+                           )[:] = data.astype(dtype)
     _write_json_atomic(tmp / MARKER, {"committed_steps": n, "steps": n, "chunk_steps": n, "complete": True,
                                       "schema_version": SCHEMA_VERSION, "physics_resets": []})
     if path.exists():

@@ -23,7 +23,7 @@ def test_worlds_summarises_a_world_file(capsys):
     assert main(["worlds", path]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0] == f"{path}:" and "6.60 x 6.60 m, 33 x 33 cells of 0.2 m" in out[1]
-    assert "64 location points (classes 0..63), 0 targets: all reachable from the start" in out[2]
+    assert "64 location points (classes 0..63), 0 targets; reachable from the start: 64 points, 0 targets" in out[2]
     assert out[-1].strip() == "11 obstacles (11 patrol)"
 
 

@@ -62,3 +62,16 @@ def test_readme_and_store_attrs_describe_every_array_as_computed(tmp_path):
     for group in ("full", "resampled"):
         for name in root[group].array_keys():
             assert root[f"{group}/{name}"].attrs["description"] == schema.description(name, group), (group, name)
+
+
+def test_an_imported_store_says_its_arrays_are_imported(tmp_path, capsys):
+    import zarr
+
+    from rcnav.analysis.cli import main
+
+    np.savez(tmp_path / "a.npz", inputs=np.ones((10, 3), np.float32), event=np.zeros(10, int))
+    assert main(["import", str(tmp_path / "a.npz"), "--out", str(tmp_path / "a.zarr")]) == 0
+    root = zarr.open_group(str(tmp_path / "a.zarr"), mode="r")
+    for name in ("inputs", "event"):
+        assert root[f"resampled/{name}"].attrs["description"] == schema.description(name, "resampled", imported=True)
+        assert root[f"resampled/{name}"].attrs["description"].startswith("as imported (rcnav import), not simulated")

@@ -130,11 +130,27 @@ def test_reachability_counts_the_robot_radius():
 
     wide = parse_world(table(layout=WIDE, cell_size=0.2), "w")
     floor = reach(wide)
-    assert floor.reaches(*wide.location_points[0]) and floor.fits(*wide.start_point)
+    assert floor.enters(2, 6) and floor.fits(*wide.start_point)
     assert not floor.fits(0.25, 0.5)                 # 0.05 m from the left wall: the body would touch it
-    for name in mjcf.world_names():                  # every shipped point is reachable
-        spec = mjcf.load_world(name)
-        assert all(reach(spec).reaches(*p) for p in spec.location_points + spec.target_points), name
+    # one-cell (0.2 m) passages: open to a robot 0.18 m across, closed to one that fills them exactly
+    corridor = "#######\n#S...L#\n#######"
+    assert parse_world(table(layout=corridor, cell_size=0.2, robot={"radius": 0.09}), "w").location_points
+    with pytest.raises(SpecError, match="touches a wall"):
+        parse_world(table(layout=corridor, cell_size=0.2, robot={"radius": 0.1}), "w")
+
+
+@pytest.mark.parametrize("rows", range(7, 13))
+def test_reachability_does_not_depend_on_the_world_size(rows):
+    """Targets beside walls, reached through their capture radius, in rooms of any height (cell
+    centres are sub-cell centres: no rounding decides). Target 0 lies in the open, half a cell
+    from the top wall; target 1 in a pocket one cell (the robot's width) wide, which the robot
+    cannot enter: its centre comes no nearer than about one cell."""
+    layout = "\n".join(["#########", "#.T..#T##", "#.......#", "#.......#", "#...S...#"]
+                        + ["#.......#"] * (rows - 6) + ["#########"])
+    spec = parse_world(table(layout=layout, cell_size=0.2), "w")        # capture radius 0.25 m
+    assert len(spec.target_points) == 2
+    with pytest.raises(SpecError, match=r"'layout\[1\]\[6\]' = 'T': target 1 "):
+        parse_world(table(layout=layout, cell_size=0.2, targets={"capture_radius": 0.05}), "w")
 
 
 def test_check_reports_a_store_world_with_unreachable_points():
