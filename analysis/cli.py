@@ -168,6 +168,16 @@ def _floats(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of numbers") from None
 
 
+def _ints(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of integers") from None
+    if min(values) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: every value must be > 0")
+    return values
+
+
 def _host_devices() -> None:
     """One XLA CPU device per core (reservoirs are split over devices), unless set already."""
     flags = os.environ.get("XLA_FLAGS", "")
@@ -290,6 +300,20 @@ def cmd_reproduce(args) -> int:
           + (f" (not met: {'; '.join(missed)})" if missed else ""))
     print(f"wrote {args.out}/report.md, table1.md, table1.csv, ablation.md, timings.md, figure3-5 PNGs"
           + (", videos/*.mp4" if args.videos else ""))
+    return 0
+
+
+def cmd_learning_curve(args) -> int:
+    _host_devices()
+    from rcnav.analysis.learning_curve import CurveConfig, learning_curve, table, write_curve
+
+    config = CurveConfig(experiment=args.experiment, trajectories=args.trajectories, held_out=args.held_out,
+                         neurons=args.neurons, seeds=args.seeds, steps_factor=args.steps_factor).validate()
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    rows = learning_curve(args.out, config, progress=not args.quiet)
+    paths = write_curve(args.out, rows)
+    print(table(rows))
+    print(f"wrote {paths['md']}, {paths['csv'].name}, {paths['png'].name}")
     return 0
 
 
@@ -449,6 +473,20 @@ def parser() -> argparse.ArgumentParser:
                    help="also a short top-view video per experiment and one of a kidnapping (videos/)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(run=cmd_reproduce)
+
+    lc = sub.add_parser("learning-curve", help="test error on held-out trajectories against training "
+                                               "trajectories and reservoir size, with the memoryless baseline")
+    lc.add_argument("--experiment", type=_positive_int, default=3, help="the paper's experiment 1-5 (default 3)")
+    lc.add_argument("--trajectories", type=_positive_int, default=8,
+                    help="training trajectories at the largest size (sizes 1, 2, 4, ...; default 8)")
+    lc.add_argument("--held-out", dest="held_out", type=_positive_int, default=2, help="held-out trajectories")
+    lc.add_argument("--neurons", type=_ints, default=(100, 400), help="reservoir sizes, e.g. 100,400")
+    lc.add_argument("--seeds", type=_positive_int, default=5, help="reservoirs per point (default 5)")
+    lc.add_argument("--steps-factor", dest="steps_factor", type=float, default=1.0,
+                    help="trajectory length as a fraction of the paper's (default 1)")
+    lc.add_argument("--out", required=True, help="output folder (trajectories under DIR/data are reused)")
+    lc.add_argument("--quiet", action="store_true")
+    lc.set_defaults(run=cmd_learning_curve)
 
     v = sub.add_parser("render", help="off-screen MP4 of recorded trajectories (OSMesa)")
     v.add_argument("--data", nargs="+", required=True, help="one or more stores")
