@@ -115,7 +115,8 @@ def table(rows: list[dict]) -> str:
              "| held-out error, paper's readout | cross-validated test error, selected |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['neurons']} | {r['spectral_radius']:g}{' (memoryless)' if r['spectral_radius'] == 0 else ''} "
+        memoryless = " (memoryless)" if r["spectral_radius"] == 0 else ""
+        lines.append(f"| {r['neurons']} | {r['spectral_radius']:g}{memoryless} "
                      f"| {r['trajectories']} | {r['train_samples']:,} "
                      f"| {100 * r['selected_held_out_mean']:.1f} ± {100 * r['selected_held_out_sd']:.1f} % "
                      f"| {100 * r['paper_held_out_mean']:.1f} ± {100 * r['paper_held_out_sd']:.1f} % "
