@@ -139,11 +139,11 @@ def figure(rows: list[dict], path: Path) -> Path:
         for neurons in sorted({r["neurons"] for r in rows}):
             line = [r for r in rows if r["neurons"] == neurons and r["spectral_radius"] > 0]
             x = [r["train_samples"] for r in line]
-            ax.errorbar(x, [100 * r["selected_held_out_mean"] for r in line],
-                        [100 * r["selected_held_out_sd"] for r in line], marker="o", capsize=3,
-                        label=f"{neurons} neurons, selected readout")
+            drawn = ax.errorbar(x, [100 * r["selected_held_out_mean"] for r in line],
+                                [100 * r["selected_held_out_sd"] for r in line], marker="o", capsize=3,
+                                label=f"{neurons} neurons, selected readout")
             ax.plot(x, [100 * r["paper_held_out_mean"] for r in line], "--", marker=".",
-                    label=f"{neurons} neurons, the paper's readout")
+                    color=drawn[0].get_color(), label=f"{neurons} neurons, the paper's readout")
         for r in rows:
             if r["spectral_radius"] == 0:
                 ax.plot(r["train_samples"], 100 * r["selected_held_out_mean"], "kx", ms=8,
