@@ -117,11 +117,12 @@ def world_summary(spec) -> list[str]:
     from collections import Counter
 
     from rcnav.mjcf.reach import reach
+    from rcnav.mjcf.spec import LOCATION
 
     (w, h), (rows, cols) = spec.size, spec.shape
     floor = reach(spec)
     area = floor.home.sum() * (spec.cell_size / floor.k) ** 2
-    points = sum(floor.enters(r, c) for r, c in spec.cells("L"))
+    points = sum(floor.enters(r, c) for r, c in spec.cells(LOCATION))
     targets = sum(floor.within(x, y, spec.targets.capture_radius) for x, y in spec.target_points)
     kinds = Counter(o.kind for o in spec.obstacles)
     x, y = spec.start_point

@@ -21,7 +21,8 @@ STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 8, "legend.fonts
          "ytick.labelsize": 7, "figure.dpi": 110, "savefig.dpi": 110, "legend.framealpha": 0.85}
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Saves ``fig`` to ``path`` (tight layout, the style's dpi) and closes it."""
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -30,7 +31,7 @@ def _save(fig, path: Path) -> Path:
 
 def figure3(results, path: Path) -> Path:
     with plt.rc_context(STYLE):
-        return _save(event_figure(results), path)
+        return save_figure(event_figure(results), path)
 
 
 def event_figure(results):
@@ -68,7 +69,7 @@ def event_figure(results):
 
 def figure4(results, path: Path) -> Path:
     with plt.rc_context(STYLE):
-        return _save(location_figure(results), path)
+        return save_figure(location_figure(results), path)
 
 
 def location_figure(results):
@@ -156,7 +157,7 @@ def _figure5(kidnap: dict, path: Path) -> Path:
     hx.set_ylabel("kidnappings x reservoirs")
     hx.set_title(f"kidnapping: steps to recover, {kidnap['kidnaps']} kidnappings x {kidnap['seeds']} reservoirs "
                  f"({kidnap['never']} never recovered before the next)", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_all(out: Path, results, kidnap: dict) -> dict[str, Path]:

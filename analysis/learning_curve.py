@@ -132,7 +132,7 @@ def figure(rows: list[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .figures import STYLE, _save
+    from .figures import STYLE, save_figure
 
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -154,7 +154,7 @@ def figure(rows: list[dict], path: Path) -> Path:
         ax.set_title(f"exp. {rows[0]['experiment']}: learning curve, held-out error against training data "
                      f"({rows[0]['held_out_samples']:,} held-out samples)")
         ax.legend()
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def write_curve(out: str | Path, rows: list[dict]) -> dict[str, Path]:
