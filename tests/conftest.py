@@ -23,10 +23,19 @@ def worlds():
     return get
 
 
+# session fixtures that take a while to build: their tests run in one xdist worker, which
+# builds each once (pyproject's --dist loadgroup)
+SHARED = ("smoke_reproduction", "trajectory_stores")
+
+
 def pytest_collection_modifyitems(config, items):
     """The check of the mujoco / mujoco-mjx pair runs first: a broken pair fails in
-    seconds, before the long MJX tests."""
+    seconds, before the long MJX tests. Tests of a SHARED fixture form one xdist group."""
     items.sort(key=lambda item: item.module.__name__ != "test_mjx_pair")
+    for item in items:
+        for name in SHARED:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(name))
 
 
 @pytest.fixture(scope="session")
@@ -39,3 +48,14 @@ def trajectory_stores(tmp_path_factory):
     config = RolloutConfig(world="corridor_blink", steps=24_000, chunk_steps=6_000, seed=0, start="random",
                            full_rate=False)
     return generate_batch(config, tmp_path_factory.mktemp("trajectories"), 4, backend="c", progress=False)
+
+
+@pytest.fixture(scope="session")
+def smoke_reproduction(tmp_path_factory):
+    """``reproduce`` at SMOKE_SCALE into a folder (its tables returned with it), shared by
+    tests/test_reproduce.py and the README test (which reuses its datasets)."""
+    from rcnav.analysis.experiments import SMOKE_SCALE
+    from rcnav.analysis.reproduce import reproduce
+
+    out = tmp_path_factory.mktemp("reproduce")
+    return out, reproduce(out, SMOKE_SCALE, progress=False)

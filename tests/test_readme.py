@@ -1,8 +1,11 @@
-"""The README's Python examples run as they stand, in order, in an empty folder."""
+"""The README's Python examples run as they stand, in order, in a fresh folder (holding only
+the datasets of the session's SMOKE_SCALE reproduction, which `rcnav.reproduce` reuses: the
+generation of that example is tests/test_reproduce.py's, the same call on the same scale)."""
 
 from __future__ import annotations
 
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -26,7 +29,8 @@ def test_the_section_has_examples():
 
 @pytest.mark.subprocess
 @pytest.mark.slow
-def test_readme_python_examples_run(tmp_path):
+def test_readme_python_examples_run(tmp_path, smoke_reproduction):
+    shutil.copytree(smoke_reproduction[0] / "data", tmp_path / "repro" / "data")
     script = "\n".join(api_examples())
     run = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert run.returncode == 0, run.stderr[-3000:]

@@ -17,11 +17,9 @@ pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
 TINY = SMOKE_SCALE
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("reproduce")
-    tables = reproduce(out, TINY, progress=False)
-    return out, tables
+@pytest.fixture
+def run(smoke_reproduction):
+    return smoke_reproduction       # conftest.py: one reproduction at TINY scale per session
 
 
 def test_every_file(run):
