@@ -33,7 +33,14 @@ DEVIATIONS = [
     "passed through), on straight runs cut back so that no patrol ends in a dead-end room (5 of 11 "
     "did). Before: the robot was shut in behind box 9 for 18.5 % of exp. 5's samples, 10 locations never "
     "visited, test error 89.1 % (paper's readout) / 16.1 % (selected) with a memoryless baseline at "
-    "19.9 %; after: the Table 1 and Exploration sections above.",
+    "19.9 %. Revised once more (issue 17, before/after below) by one more geometric rule, that no box "
+    "position closes a passage: 7 of the 11 patrols ended with the box in the mouth of a side passage on "
+    "its wall (box 9, at room 45, shut the passage to room 44 while it waited for the robot, which "
+    "turned back and toured the dead ends 38/46 again, 4-5 times in a row); now each patrol runs along "
+    "a wall with no opening beside it (the 11 longest such runs, 2-6 rooms, ending in no dead end). "
+    "Before that revision (5 trajectories, 30 reservoirs, bench/results/reproduce-5traj-h100.md): "
+    "test error 33.4 % (paper's readout) / 25.5 % (selected), memoryless 63.8 %, loitering 10.8 %, "
+    "44 of 64 locations in the fewest-visited third; after: the Table 1 and Exploration sections above.",
     "Worlds: the paper's figures are redrawn as text layouts (frozen specs, `rcnav worlds`); the "
     "64- and 29-point label sets are placed by us; a location label is the geodesically nearest point.",
     "Events: four directed lines in the corridor world; an event label lasts a fixed number of control "

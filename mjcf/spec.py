@@ -195,9 +195,9 @@ def _typed(world: str, field: str, value: Any, kind: Any) -> Any:
     return value  # tables and lists are checked by their own parsers
 
 
-def _positive(world: str, field: str, value: float, upper: float | None = None) -> None:
+def _positive(world: str, field: str, value: float, upper: float | None = None, why: str = "") -> None:
     if not value > 0 or (upper is not None and value > upper):
-        bound = "must be > 0" + (f" and <= {upper}" if upper is not None else "")
+        bound = "must be > 0" + (f" and <= {upper}" if upper is not None else "") + (f" ({why})" if why else "")
         raise _err(world, field, value, bound)
 
 
@@ -244,7 +244,9 @@ def parse_world(data: dict, name: str, source: str | None = None) -> WorldSpec:
     robot = RobotSpec(**_take(world, data.get("robot", {}), "robot.", {
         "radius": float, "speed": float, "max_turn_deg": float, "start_heading_deg": float,
         "start_location": int}, set()))
-    _positive(world, "robot.radius", robot.radius, top["cell_size"] * 1.5)
+    default = "" if "radius" in data.get("robot", {}) else f"; {robot.radius} is the default"
+    _positive(world, "robot.radius", robot.radius, top["cell_size"] * 1.5,
+              f"1.5 x 'cell_size' = {top['cell_size']}{default}")
     _positive(world, "robot.speed", robot.speed, 5.0)
     _positive(world, "robot.max_turn_deg", robot.max_turn_deg, 90.0)
     starts = sum(line.count(START) for line in layout)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from rcnav.analysis.cli import main
@@ -169,8 +169,10 @@ CELLS = st.sampled_from("#.SLT x\t")
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(rows=st.lists(st.text(CELLS, min_size=0, max_size=9), min_size=0, max_size=8),
        cell=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 5), st.text(max_size=3)))
+@example(rows=["###", "#L#", "###"], cell=0.0625)     # found by a run: cells too small for the default robot
 def test_any_layout_loads_or_names_its_field(rows, cell):
-    """A layout file either gives a world that compiles or a SpecError naming a field."""
+    """A layout file either gives a world that compiles or a SpecError naming a field (the
+    robot's radius, default 0.1 m, where it does not fit the layout's cells)."""
     from rcnav.mjcf.spec import SpecError, parse_world
     from rcnav.mjcf.world import compile_model
 
@@ -179,7 +181,7 @@ def test_any_layout_loads_or_names_its_field(rows, cell):
         spec = parse_world(table, "h")
     except SpecError as exc:
         message = str(exc)
-        assert "\n" not in message and re.search(r"'(layout|cell_size|name)", message), message
+        assert "\n" not in message and re.search(r"'(layout|cell_size|name|robot\.radius)", message), message
         return
     model = compile_model(spec)
     assert model.ngeom > 0

@@ -57,3 +57,39 @@ def test_patrol_turns_back_rather_than_push(worlds):
         near = gap_before - p.radius < p.obstacle_clearance
         assert np.all(gap_after[near] >= gap_before[near] - 1e-9)
     assert np.all(visible)
+
+
+def test_patrols_leave_every_passage_open():
+    """maze64_moving's geometric rule (tools/make_maze_layouts.py), checked on the layout:
+    wherever a patrol box stands, one side of it is flush with a wall that has no opening
+    beside the box, and the other side leaves at least the robot's diameter plus twice the
+    controller's safe distance free, so no box position closes a corridor or a side passage."""
+    from rcnav.mjcf.registry import load_world
+    from rcnav.mjcf.spec import WALL
+    from rcnav.sim.controller import ControllerParams
+
+    spec = load_world("maze64_moving")
+    gap = 2 * spec.robot.radius + 2 * ControllerParams().safe_distance
+    cell, rows = spec.cell_size, len(spec.layout)
+
+    def wall(x, y):
+        return spec.layout[rows - 1 - int(np.floor(y / cell))][int(np.floor(x / cell))] == WALL
+
+    patrols = [o for o in spec.obstacles if o.kind == "patrol"]
+    assert len(patrols) == 11
+    for n, o in enumerate(patrols):
+        p0, p1, half = np.array(o.p0), np.array(o.p1), np.array(o.half_size)
+        axis = (p1 - p0) / np.linalg.norm(p1 - p0)
+        normal = np.array([-axis[1], axis[0]])
+        h_along, h_across = abs(half @ axis), abs(half @ normal)
+        for s in np.linspace(0.0, 1.0, 41):                       # box positions along the patrol
+            centre = p0 + s * (p1 - p0)
+            sides = []
+            for sign in (1, -1):
+                free = 0.0
+                while free < 1.0 and not any(wall(*(centre + t * axis + sign * (h_across + free + 0.01) * normal))
+                                             for t in np.linspace(-h_along, h_along, 5)):
+                    free += 0.01
+                sides.append(free)
+            assert min(sides) < 0.02, (n, centre, sides)           # flush with a wall along its whole face
+            assert max(sides) >= gap - 0.02, (n, centre, sides)    # 0.46 m free on the other side

@@ -67,31 +67,40 @@ def passages(compact, i, j) -> int:
     return sum(compact[i + di][j + dj] == "." for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)))
 
 
-def disjoint_runs(compact, count):
-    """The ``count`` longest straight runs that share no room and end in no dead end (a room
-    with one passage: a patrol ending there would shut the robot in behind it): each run's
-    dead-end ends are cut off first, runs left with fewer than 2 rooms dropped."""
-    def rooms(run):
-        (i0, j0), (i1, j1) = run
-        return {(i, j) for i in range(i0, i1 + 1, 2) for j in range(j0, j1 + 1, 2)}
+def patrol_runs(compact, count):
+    """The ``count`` longest straight runs (of at least 2 rooms, sharing no room) that end in
+    no dead end (a room with one passage: a patrol ending there would shut the robot in behind
+    it) and have one side wall closed along the whole run: a box flush with that wall never
+    stands in the mouth of a side passage (at an end, where it turns back or waits, it would
+    close that passage). Each is ((room a, room b), side): side +1 is the north wall of a run
+    along a row and the east wall of a run along a column, -1 the other; where both are
+    closed, the sides alternate by the run's order. Ties in length go by position."""
+    def rooms(a, b):
+        return [(i, j) for i in range(a[0], b[0] + 1, 2) for j in range(a[1], b[1] + 1, 2)]
 
-    def trimmed(run):
-        (i0, j0), (i1, j1) = run
-        di, dj = (i1 > i0) * 2, (j1 > j0) * 2
-        while (i0, j0) != (i1, j1) and passages(compact, i0, j0) < 2:
-            i0, j0 = i0 + di, j0 + dj
-        while (i0, j0) != (i1, j1) and passages(compact, i1, j1) < 2:
-            i1, j1 = i1 - di, j1 - dj
-        return (i0, j0), (i1, j1)
+    def closed(a, b, side):
+        along_row = a[0] == b[0]
+        return all((compact[i - side][j] if along_row else compact[i][j + side]) != "."
+                   for i, j in rooms(a, b))
 
+    candidates = []
+    for a, b in straight_runs(compact, min_rooms=2):
+        run = rooms(a, b)
+        for x in range(len(run)):
+            for y in range(x + 1, len(run)):
+                r0, r1 = run[x], run[y]
+                sides = [s for s in (1, -1) if closed(r0, r1, s)]
+                if passages(compact, *r0) >= 2 and passages(compact, *r1) >= 2 and sides:
+                    candidates.append(((r0, r1), sides))
     chosen, used = [], set()
-    runs = [trimmed(r) for r in straight_runs(compact, min_rooms=2)]
-    for run in sorted((r for r in runs if len(rooms(r)) >= 2), key=lambda r: -len(rooms(r))):
-        if not rooms(run) & used:
-            chosen.append(run)
-            used |= rooms(run)
+    for run, sides in sorted(candidates, key=lambda c: (-len(rooms(*c[0])), c[0])):
+        if not set(rooms(*run)) & used:
+            chosen.append((run, sides))
+            used |= set(rooms(*run))
     assert len(chosen) >= count, len(chosen)
-    return sorted(chosen[:count])
+    chosen = sorted(chosen[:count])
+    return [(run, sides[0] if len(sides) == 1 else (1 if k % 2 == 0 else -1))
+            for k, (run, sides) in enumerate(chosen)]
 
 
 def room_centre(i, j, n_rows, cell=0.2):
@@ -107,19 +116,18 @@ BOX_HALF = 0.07           # m: a 0.14 m box flush with one wall leaves 0.46 m >=
 
 
 def obstacles_toml(compact, count=11, speed=0.04):
-    """Patrols along the straight runs of ``disjoint_runs``, each box flush with one side wall
-    of its corridor (alternately the one and the other, by the run's order), so the free width
-    beside it is CORRIDOR - 2 BOX_HALF >= GAP: the robot can always pass it."""
+    """Patrols along the runs of ``patrol_runs``, each box flush with the run's closed side
+    wall, so the free width beside it is CORRIDOR - 2 BOX_HALF >= GAP wherever it is: the
+    robot can always pass it, and it never closes a side passage."""
     assert CORRIDOR - 2 * BOX_HALF >= GAP, (CORRIDOR, BOX_HALF, GAP)
     n_rows = len(expand(compact))
     offset = CORRIDOR / 2 - BOX_HALF
     out = []
-    for k, (a, b) in enumerate(disjoint_runs(compact, count)):
+    for (a, b), sign in patrol_runs(compact, count):
         p0, p1 = room_centre(*a, n_rows), room_centre(*b, n_rows)
-        sign = 1 if k % 2 == 0 else -1
-        if a[0] == b[0]:          # along a row (x): flush with the north or south wall
+        if a[0] == b[0]:          # along a row (x): flush with the north (+1) or south wall
             p0, p1 = (p0[0], p0[1] + sign * offset), (p1[0], p1[1] + sign * offset)
-        else:                     # along a column (y): flush with the east or west wall
+        else:                     # along a column (y): flush with the east (+1) or west wall
             p0, p1 = (p0[0] + sign * offset, p0[1]), (p1[0] + sign * offset, p1[1])
         p0, p1 = tuple(round(v, 6) for v in p0), tuple(round(v, 6) for v in p1)
         out.append(f"[[obstacles]]\nkind = \"patrol\"\np0 = [{p0[0]}, {p0[1]}]\np1 = [{p1[0]}, {p1[1]}]\n"
@@ -168,8 +176,9 @@ def write_all(folder="mjcf/worlds"):
         "maze64_moving": world_toml(
             "maze64_moving", "Experiment 5 (Fig. 4, third environment)",
             "maze64 plus 11 slow obstacles (0.14 m boxes, 0.04 m/s) patrolling straight corridors\n"
-            "that share no room and end in no dead end, each box flush with one side wall so that\n"
-            "0.46 m stay free beside it (the robot's diameter and twice its safe distance: 0.44 m);\n"
+            "that share no room and end in no dead end, each box flush with a side wall that has no\n"
+            "opening along its patrol, so that 0.46 m stay free beside it wherever it is (the robot's\n"
+            "diameter and twice its safe distance: 0.44 m) and it never closes a side passage;\n"
             "each turns back rather than move towards the robot when the robot is within its\n"
             "clearance (and waits if it cannot), so it never pushes the robot.", maze,
             obstacles_toml(compact)),
