@@ -23,22 +23,22 @@ def worlds():
     return get
 
 
-# xdist groups (pyproject's --dist loadgroup): each test module runs in one worker, which builds
-# its module fixtures (and compiles its MJX programs) once; the tests of a SHARED session fixture,
-# across modules, form one group too
+# session fixtures that take a while to build: their tests form one xdist group, run in one
+# worker, which builds the fixture once (pyproject's --dist loadgroup). Grouping every module as
+# well (its module fixtures built once) measured slower: 1,310 s against 1,241 s cold on 2 cores.
 SHARED = ("smoke_reproduction", "trajectory_stores")
 
 
 def pytest_collection_modifyitems(config, items):
     """The check of the mujoco / mujoco-mjx pair runs first: a broken pair fails in
-    seconds, before the long MJX tests. Each test joins the xdist group of the SHARED
-    fixture it uses, else that of its module."""
+    seconds, before the long MJX tests. Tests of a SHARED fixture form one xdist group."""
     items.sort(key=lambda item: item.module.__name__ != "test_mjx_pair")
     if not config.pluginmanager.hasplugin("xdist"):      # run with -p no:xdist
         return
     for item in items:
-        shared = [name for name in SHARED if name in getattr(item, "fixturenames", ())]
-        item.add_marker(pytest.mark.xdist_group(shared[0] if shared else item.module.__name__))
+        for name in SHARED:
+            if name in getattr(item, "fixturenames", ()):
+                item.add_marker(pytest.mark.xdist_group(name))
 
 
 @pytest.fixture(scope="session")
