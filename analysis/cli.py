@@ -211,7 +211,7 @@ def cmd_train(args) -> int:
     data = load_trajectories(stores[:len(stores) - held], config.task, washout)
     held_out = load_trajectories(stores[len(stores) - held:], config.task, washout) if held else None
     n = len(data.classes)
-    passes = 1 if n <= config.chunk or config.readout == "nested" else 2
+    passes = 2 if config.readout == "paper" and n > (config.chunk or 4096) else 1   # nested: its calls add up to n
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
         result = train(data, config, progress=bar.update, held_out=held_out, model=save is not None)
@@ -456,7 +456,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--select-input-scaling", dest="select_input_scaling", type=_floats,
                    help="nested: input scalings the selected readout chooses from on the training folds, "
                         "comma-separated (each is one more harvest; default: the grid's)")
-    t.add_argument("--chunk", type=_positive_int, help="samples harvested at once (default 4096; paper readout)")
+    t.add_argument("--chunk", type=_positive_int,
+                   help="samples harvested at once (default: 4096 for the paper readout, 16384 for the nested "
+                        "selection, which takes three passes over longer data)")
     t.add_argument("--out", required=True, help="output folder")
     t.add_argument("--save", metavar="MODEL.npz",
                    help="also write the reported readout refitted on all training samples (the reservoirs' "

@@ -70,7 +70,7 @@ class TrainConfig:
     leak_rate: tuple[float, ...] = (Hyperparameters().leak_rate,)
     bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
     ridge: tuple[float, ...] | None = None   # paper: the grid (default 0); nested: the candidates
-    chunk: int = 4096
+    chunk: int | None = None             # samples harvested at once (None: 4096 paper, 16384 nested)
     readout: Readout = "nested"
     inner_folds: int = 5                 # nested: inner folds per outer fold, at least
     washout: int = 5                     # nested: samples after each sub-block boundary left out
@@ -85,7 +85,7 @@ class TrainConfig:
             raise TrainError(f"seeds = {self.seeds}: must be in [1, {MAX_SEEDS}]")
         if self.folds < 2:
             raise TrainError(f"folds = {self.folds}: must be >= 2")
-        if self.chunk < 1:
+        if self.chunk is not None and self.chunk < 1:
             raise TrainError(f"chunk = {self.chunk}: must be >= 1")
         if self.readout not in READOUTS:
             raise TrainError(f"readout = {self.readout!r}: must be one of {', '.join(READOUTS)}")
@@ -290,6 +290,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
     import jax
 
     from rcnav import reservoir as R
+    from rcnav.reservoir.chunks import CHUNK
+    from rcnav.reservoir.crossval import DEFAULT_CHUNK
     from rcnav.reservoir.nested import nested_cross_validate, paper_predictions, selected_predictions
 
     config.validate()
@@ -307,7 +309,7 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
     try:
         if config.readout == "paper":
             confusion, readouts = R.cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
-                                                   chunk=config.chunk, progress=progress)
+                                                   chunk=config.chunk or DEFAULT_CHUNK, progress=progress)
             outputs, predicted = R.cv_predictions(first, point, inputs, readouts[0, :prediction_seeds], task,
                                                   config.folds)
             paper, selection, paper_predicted = None, None, None
@@ -315,9 +317,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
                 if model else None
         else:
             result = nested_cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
-                                           config.nested_readout(), starts=starts)
-            if progress:
-                progress(len(classes))
+                                           config.nested_readout(), starts=starts, chunk=config.chunk or CHUNK,
+                                           progress=progress)
             confusion, paper = result.confusion, result.paper_confusion
             picked = result._replace(readouts=result.readouts[:, :prediction_seeds],
                                      chosen=result.chosen[:, :prediction_seeds],

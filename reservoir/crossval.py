@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 
+from .chunks import CHUNK, chunk_size, padded, spans
 from .config import Architecture, Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .network import Reservoir, harvest, make_reservoir
 from .readout import (FoldStatistics, Task, add_statistics, block_confusion, block_statistics, fit_folds,
@@ -262,30 +263,40 @@ def fit_readouts(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarr
 
 
 @partial(jax.jit, static_argnames=("task", "vectorize"))
-def _predict(res, hyper, u, readouts, resets, task, vectorize):
+def _predict(res, hyper, x0, u, readouts, resets, length, task, vectorize):
     from .readout import winner_take_all
 
-    def one(rw):
-        r, w = rw
-        states, _ = harvest(r, hyper, u, resets=resets)
+    def one(rwx):
+        r, w, x = rwx
+        states, _ = harvest(r, hyper, u, x, resets=resets)
         z = jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
         out = z @ w
-        return out.astype(jnp.float32), winner_take_all(out, task)
-    return _each(one, (res, readouts), vectorize)
+        return out.astype(jnp.float32), winner_take_all(out, task), states[length - 1]
+    return _each(one, (res, readouts, x0), vectorize)
 
 
 def predict(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, readouts: np.ndarray,
-            task: Task, starts: tuple[int, ...] = (0,)) -> tuple[np.ndarray, np.ndarray]:
+            task: Task, starts: tuple[int, ...] = (0,), chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
     """Outputs (S, T, n_outputs) and winner-take-all classes (S, T) of S reservoirs, each with
     its readout (S, N + 1, n_outputs), driven from the zero state by ``inputs`` (and again at
-    each trajectory start in ``starts``)."""
+    each trajectory start in ``starts``); harvested ``chunk`` samples at a time (``chunks``)."""
     from .nested import resets_of
 
     h = _point(hyper)
+    inputs = np.asarray(inputs, np.float32)
+    n, (n_seeds, size) = len(inputs), reservoirs.w_unit.shape[:2]
+    resets = resets_of(n, starts)
+    length = chunk_size(n, chunk)
+    outputs = np.zeros((n_seeds, n, readouts.shape[-1]), np.float32)
+    classes = np.zeros((n_seeds, n), np.int32)
     with jax.enable_x64(True):
-        out, cls = _predict(reservoirs, h, jnp.asarray(inputs, jnp.float32), jnp.asarray(readouts),
-                            resets_of(len(inputs), starts), task, default_vectorize())
-    return np.asarray(out), np.asarray(cls)
+        x, w = jnp.zeros((n_seeds, size), jnp.float32), jnp.asarray(readouts)
+        for a, b in spans(n, length):
+            out, cls, x = _predict(reservoirs, h, x, jnp.asarray(padded(inputs, a, b, length)), w,
+                                   None if resets is None else jnp.asarray(padded(np.asarray(resets), a, b, length)),
+                                   jnp.int32(b - a), task, default_vectorize())
+            outputs[:, a:b], classes[:, a:b] = np.asarray(out)[:, :b - a], np.asarray(cls)[:, :b - a]
+    return outputs, classes
 
 
 def cv_predictions(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, readouts: np.ndarray,

@@ -26,10 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .chunks import CHUNK, chunk_size, padded, spans
 from .config import Architecture, Hyperparameters, ReservoirConfigError
 from .crossval import _point, make_reservoirs
 from .network import Reservoir, harvest
-from .readout import Task, block_statistics, fit_sums, solve_readout, winner_take_all
+from .readout import Task, add_statistics, block_statistics, fit_sums, solve_readout, winner_take_all
 
 FORMAT = "rcnav-model-1"
 
@@ -53,23 +54,32 @@ class Model(NamedTuple):
 
 
 @jax.jit
-def _states(res, hyper, u, resets):
-    return harvest(res, hyper, u, resets=resets)[0]
+def _states(res, hyper, x0, u, resets, length):
+    states, _ = harvest(res, hyper, u, x0, resets=resets)
+    return states, states[length - 1]
 
 
 def _harvest_each(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts):
-    """Yields (seed, states (T, N)) for every reservoir at its own hyperparameters."""
+    """Yields (seed, start, stop, states (size, N)) for every reservoir at its own
+    hyperparameters, the sequence in chunks of ``size = chunk_size(T, CHUNK)`` samples
+    (``chunks``: the last one padded; its rows beyond ``stop - start`` are padding)."""
     from .nested import group_seeds, resets_of
 
     resets = resets_of(len(inputs), tuple(starts))
-    u = jnp.asarray(inputs, jnp.float32)
+    size = chunk_size(len(inputs), CHUNK)
+    parts = [(a, b, jnp.asarray(padded(inputs, a, b, size), jnp.float32),
+              None if resets is None else jnp.asarray(padded(np.asarray(resets), a, b, size)))
+             for a, b in spans(len(inputs), size)]
     points = [Hyperparameters(*(float(np.asarray(v)[s]) for v in hyper))
               for s in range(len(np.asarray(hyper.spectral_radius)))]
     for point, seeds in group_seeds(points).items():
         h = _point(point)
         for s in seeds:
             r = jax.tree.map(lambda x: x[s], res)
-            yield s, _states(r, h, u, resets)
+            x = jnp.zeros((r.w_unit.shape[0],), jnp.float32)
+            for a, b, u, rs in parts:
+                states, x = _states(r, h, x, u, rs, jnp.int32(b - a))
+                yield s, a, b, states
 
 
 def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.ndarray, classes: np.ndarray,
@@ -89,18 +99,21 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
         raise ReservoirConfigError(f"decisions: {len(decisions)} given for {n_seeds} reservoirs")
     inputs = np.asarray(inputs, np.float32)
     res = make_reservoirs(jax.random.PRNGKey(key), n_seeds, inputs.shape[1], arch)
-    c = jnp.asarray(np.asarray(classes), jnp.int32)
+    classes = np.asarray(classes, np.int32)
+    size = chunk_size(len(inputs), CHUNK)
     every = Task(task.n_classes, reject=False)
-    readouts = [None] * n_seeds
+    sums = [None] * n_seeds
     with jax.enable_x64(True):
-        for s, states in _harvest_each(res, hyper, inputs, starts):
+        for s, a, b, states in _harvest_each(res, hyper, inputs, starts):
+            st = block_statistics(states, jnp.asarray(padded(classes, a, b, size, -1)),
+                                  task if readout == "paper" else every)
+            sums[s] = st if sums[s] is None else add_statistics(sums[s], st)
+        readouts = []
+        for s, st in enumerate(sums):
             ridge = float(hyper.ridge[s])
-            if readout == "paper":
-                w = fit_sums(block_statistics(states, c, task), ridge)
-            else:
-                st = block_statistics(states, c, every)
-                w = solve_readout(st.gram, _pm1_cross(st), ridge)      # +-1 targets, as the nested fits
-            readouts[s] = np.asarray(w)
+            w = fit_sums(st, ridge) if readout == "paper" else \
+                solve_readout(st.gram, _pm1_cross(st), ridge)      # +-1 targets, as the nested fits
+            readouts.append(np.asarray(w))
     return Model(int(key), inputs.shape[1], arch, task, readout, hyper, np.stack(readouts),
                  tuple((str(d), float(t)) for d, t in decisions))
 
@@ -117,15 +130,16 @@ def predict_model(model: Model, inputs: np.ndarray, starts=(0,)) -> tuple[np.nda
     outputs = np.zeros((model.seeds, len(inputs), model.readouts.shape[-1]), np.float32)
     classes = np.zeros((model.seeds, len(inputs)), np.int64)
     with jax.enable_x64(True):
-        for s, states in _harvest_each(res, model.hyper, inputs, starts):
+        for s, a, b, states in _harvest_each(res, model.hyper, inputs, starts):
             z = jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
             out = z @ jnp.asarray(model.readouts[s])
-            outputs[s] = np.asarray(out, np.float32)
+            outputs[s, a:b] = np.asarray(out, np.float32)[:b - a]
             if model.readout == "paper":
-                classes[s] = np.asarray(winner_take_all(out, model.task))
+                cls = winner_take_all(out, model.task)
             else:
                 decision, threshold = model.decisions[s]
-                classes[s] = np.asarray(decide(out, decision, threshold, model.task))
+                cls = decide(out, decision, threshold, model.task)
+            classes[s, a:b] = np.asarray(cls)[:b - a]
     return outputs, classes
 
 

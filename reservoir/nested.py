@@ -34,12 +34,13 @@ first by default). The paper's readout stays at the grid point's own values.
 from __future__ import annotations
 
 from functools import lru_cache, partial
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .chunks import CHUNK
 from .config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
 from .network import Reservoir, harvest
@@ -132,6 +133,10 @@ class Layout(NamedTuple):
     def n_blocks(self) -> int:
         return len(self.fold)
 
+    def left_out(self, block: int) -> list[int]:
+        """The inner splits that leave sub-block ``block`` out (one per other outer fold)."""
+        return [i for i, (_, b) in enumerate(self.inner) if b == block]
+
     def bounds(self) -> list[int]:
         """Start of each outer fold, and the sequence length."""
         return [self.starts[j] for j in range(self.n_blocks) if j == 0 or self.fold[j] != self.fold[j - 1]] \
@@ -218,8 +223,68 @@ def _paper_cross(stats: FoldStatistics, task: Task) -> jax.Array:
     return stats.gram[..., :, -1:] * q[..., None, :] + stats.positives[..., cols] * (p - q)[..., None, :]
 
 
+def split_fits(heads: FoldStatistics, bodies: FoldStatistics, hyper, *, layout: Layout, task: Task,
+               readout: Readout, vectorize: bool):
+    """From the sub-blocks' [head, body] sums (B, ...) of one reservoir: the paper readouts (k,
+    F, n_outputs; fisher targets, the hyperparameters' ridge, whole training folds), the inner
+    splits' +-1 fits at every ridge (I, R, F, C) and the outer training sums (k, ...)."""
+    paper_w, outer_w, inner_w = (jnp.asarray(x) for x in layout.weights())
+    paper_stats = _split_sums(paper_w, heads, bodies)
+    paper_readouts = _each(lambda st: solve_readout(st.gram, _paper_cross(st, task), hyper.ridge),
+                           paper_stats, vectorize)
+    ridges = jnp.asarray(readout.ridges, jnp.float64)
+    inner_fits = _each(lambda st: _each(lambda r: solve_readout(st.gram, _pm1_cross(st), r), ridges, vectorize),
+                       _split_sums(inner_w, heads, bodies), vectorize)
+    return paper_readouts, inner_fits, _split_sums(outer_w, heads, bodies)
+
+
+def _decide_all(out, task: Task, readout: Readout):
+    """Classes (..., D, T) of every decision rule from outputs (..., T, C)."""
+    return jnp.stack([decide(out, d, t, task) for d, t in readout.decisions(task)], axis=-2)
+
+
+def with_bias(states: jax.Array) -> jax.Array:
+    """[states, 1] in float64: the readout's features (T, N + 1)."""
+    return jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
+
+
+def inner_wrong(z, cls, position, fits, *, task: Task, readout: Readout):
+    """Errors (rows, candidates) of the inner fits (rows, R, F, C) that leave a sub-block out,
+    on its samples ``z`` (T, F), ``cls`` (T,) at ``position`` (T,) within it (those of its head
+    not scored), and the number scored. Candidate = ridge * D + decision."""
+    scored = (cls >= 0) & (position >= readout.washout)
+    pred = _decide_all(jnp.einsum("tf,irfo->irto", z, fits), task, readout)       # (rows, R, D, T)
+    pred = pred.reshape(fits.shape[0], -1, len(cls))
+    wrong = ((pred != cls[None, None, :]) & scored[None, None, :]).sum(-1).astype(jnp.int32)
+    return wrong, scored.sum().astype(jnp.int32)
+
+
+def choose(inner_err: jax.Array, outer_stats: FoldStatistics, *, task: Task, readout: Readout, vectorize: bool):
+    """Per outer fold the candidate with the least pooled inner error (ties: the later one, i.e.
+    the larger ridge): (chosen (k,), its ridge's +-1 fits on the outer training sums (k, F, C))."""
+    n_cand = inner_err.shape[-1]
+    chosen = n_cand - 1 - jnp.argmin(inner_err[:, ::-1], axis=-1)
+    ridge = jnp.asarray(readout.ridges, jnp.float64)[chosen // len(readout.decisions(task))]
+    fits = _each(lambda a: solve_readout(a[0].gram, _pm1_cross(a[0]), a[1]), (outer_stats, ridge), vectorize)
+    return chosen, fits
+
+
+def chosen_confusion(z, cls, fold, fits, chosen, *, task: Task, readout: Readout):
+    """Counts (k, 2, C, C) [outer fold, train/test, true, predicted] of the samples ``z``, ``cls``
+    of a sub-block of outer fold ``fold`` under each outer fold's chosen fit and decision."""
+    c, k = task.n_classes, fits.shape[0]
+    decision = chosen % len(readout.decisions(task))
+    out = jnp.einsum("tf,kfo->kto", z, fits)
+    pred = jnp.take_along_axis(_decide_all(out, task, readout), decision[:, None, None], axis=1)[:, 0]   # (k, T)
+    cell = jnp.where(cls >= 0, cls * c, c * c)[None, :] + pred
+    counts = jax.vmap(lambda i: jnp.bincount(i, length=c * c + c))(cell)[:, :c * c].reshape(k, c, c)
+    test = (jnp.arange(k) == fold)[:, None, None]
+    return jnp.stack([jnp.where(test, 0, counts), jnp.where(test, counts, 0)], axis=1).astype(jnp.int32)
+
+
 def _one(res, hyper, u, classes, resets, *, layout: Layout, task: Task, readout: Readout, vectorize: bool):
-    """Everything for one (grid point, reservoir): both readouts' confusion counts."""
+    """Everything for one (grid point, reservoir) on one harvest held in memory: both readouts'
+    confusion counts (``nested_chunked`` computes the same in passes over chunks)."""
     states, _ = harvest(res, hyper, u, resets=resets)
     all_classes = Task(task.n_classes, reject=False)         # indicators over every class
     starts, w = layout.starts, layout.washout
@@ -227,56 +292,29 @@ def _one(res, hyper, u, classes, resets, *, layout: Layout, task: Task, readout:
     heads = [block_statistics(s[:w], c[:w], all_classes) for s, c in blocks]
     bodies = [block_statistics(s[w:], c[w:], all_classes) for s, c in blocks]
     stack = lambda xs: jax.tree.map(lambda *x: jnp.stack(x), *xs)   # noqa: E731
-    heads, bodies = stack(heads), stack(bodies)
-    paper_w, outer_w, inner_w = (jnp.asarray(x) for x in layout.weights())
-
-    # the paper's readout: fisher targets, the hyperparameters' ridge, whole training folds
-    paper_stats = _split_sums(paper_w, heads, bodies)
-    paper_readouts = _each(lambda st: solve_readout(st.gram, _paper_cross(st, task), hyper.ridge),
-                           paper_stats, vectorize)                                     # (k, F, out)
+    paper_readouts, inner_fits, outer_stats = split_fits(stack(heads), stack(bodies), hyper, layout=layout,
+                                                         task=task, readout=readout, vectorize=vectorize)
     paper_conf = sum(block_confusion(s, c, layout.fold[j], paper_readouts, task)
                      for j, (s, c) in enumerate(blocks))                                # (k, 2, C, C)
 
     # the selected readout: +-1 targets. The inner splits are fitted at every ridge and
     # scored with every decision; then each outer fold is fitted and scored once, with the
     # candidate its inner folds chose.
-    outer_stats = _split_sums(outer_w, heads, bodies)
-    inner_stats = _split_sums(inner_w, heads, bodies)
-    ridges = jnp.asarray(readout.ridges, jnp.float64)
-    inner_fits = _each(lambda st: _each(lambda r: solve_readout(st.gram, _pm1_cross(st), r), ridges, vectorize),
-                       inner_stats, vectorize)                                   # (I, R, F, C)
-    decisions = readout.decisions(task)
-    n_cand, c, k = len(readout.ridges) * len(decisions), task.n_classes, layout.n_folds
-
-    def decide_all(out):                                      # (..., T, C) -> (..., D, T)
-        return jnp.stack([decide(out, d, t, task) for d, t in decisions], axis=-2)
-
-    blocks_z = [jnp.concatenate([s, jnp.ones_like(s[:, :1])], axis=-1).astype(jnp.float64) for s, _ in blocks]
+    k = layout.n_folds
+    n_cand = len(readout.ridges) * len(readout.decisions(task))
+    blocks_z = [with_bias(s) for s, _ in blocks]
     inner_err = jnp.zeros((k, n_cand), jnp.int32)
     inner_n = jnp.zeros((k,), jnp.int32)
     for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)):
-        rows = [i for i, (_, b) in enumerate(layout.inner) if b == j]     # inner splits leaving j out
-        scored = (cls >= 0) & (jnp.arange(len(cls)) >= w)                  # the body of the block
-        out = jnp.einsum("tf,irfo->irto", z, inner_fits[jnp.asarray(rows)])
-        pred = decide_all(out).reshape(len(rows), n_cand, len(cls))         # candidate = ridge * D + d
-        wrong = ((pred != cls[None, None, :]) & scored[None, None, :]).sum(-1).astype(jnp.int32)
+        rows = layout.left_out(j)
+        wrong, scored = inner_wrong(z, cls, jnp.arange(len(cls)), inner_fits[jnp.asarray(rows)], task=task,
+                                    readout=readout)
         folds = jnp.asarray([layout.inner[i][0] for i in rows])
         inner_err = inner_err.at[folds].add(wrong)
-        inner_n = inner_n.at[folds].add(scored.sum().astype(jnp.int32))
-
-    # the choice per outer fold: the least pooled inner error; ties go to the later candidate
-    chosen = n_cand - 1 - jnp.argmin(inner_err[:, ::-1], axis=-1)
-    ridge, decision = chosen // len(decisions), chosen % len(decisions)
-    sel_readouts = _each(lambda a: solve_readout(a[0].gram, _pm1_cross(a[0]), a[1]),
-                         (outer_stats, ridges[ridge]), vectorize)              # (k, F, C)
-    chosen_conf = jnp.zeros((k, 2, c, c), jnp.int32)
-    for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)):
-        out = jnp.einsum("tf,kfo->kto", z, sel_readouts)
-        pred = jnp.take_along_axis(decide_all(out), decision[:, None, None], axis=1)[:, 0]   # (k, T)
-        cell = jnp.where(cls >= 0, cls * c, c * c)[None, :] + pred
-        counts = jax.vmap(lambda i: jnp.bincount(i, length=c * c + c))(cell)[:, :c * c].reshape(k, c, c)
-        test = (jnp.arange(k) == layout.fold[j])[:, None, None]
-        chosen_conf += jnp.stack([jnp.where(test, 0, counts), jnp.where(test, counts, 0)], axis=1).astype(jnp.int32)
+        inner_n = inner_n.at[folds].add(scored)
+    chosen, sel_readouts = choose(inner_err, outer_stats, task=task, readout=readout, vectorize=vectorize)
+    chosen_conf = sum(chosen_confusion(z, cls, layout.fold[j], sel_readouts, chosen, task=task, readout=readout)
+                      for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)))
     return paper_conf, chosen_conf, chosen, inner_err, inner_n, paper_readouts, sel_readouts
 
 
@@ -341,7 +379,8 @@ def _expand(grid: Hyperparameters, readout: Readout) -> tuple[Hyperparameters, l
 
 def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
                           classes: np.ndarray, task: Task, n_folds: int, readout: Readout = Readout(),
-                          vectorize: bool | None = None, starts: tuple[int, ...] = (0,)) -> NestedResult:
+                          vectorize: bool | None = None, starts: tuple[int, ...] = (0,), chunk: int = CHUNK,
+                          progress: Callable[[float], None] | None = None) -> NestedResult:
     """Cross-validates the paper's readout and the nested-selected one on one harvest.
 
     Args:
@@ -354,9 +393,13 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
         with at least ``n_folds`` trajectories the outer folds hold whole trajectories
         (:func:`grouped_bounds`).
 
-    The whole sequence is harvested at once (memory grows with T x neurons per reservoir
-    in flight).
+      chunk: a sequence of at most ``chunk`` samples is harvested at once, in one compiled
+        call (memory grows with T x neurons per reservoir in flight); a longer one in three
+        passes over chunks of that size (``nested_chunked``: memory bounded by the chunk).
+      progress: called with a number of samples as the work proceeds (the calls add up to T).
     """
+    if chunk < 1:
+        raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
     inputs, classes = check_inputs(reservoirs, inputs, classes, task)
     readout.validate(task)
     bounds = grouped_bounds(len(classes), n_folds, starts)
@@ -366,9 +409,17 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     mesh = seed_mesh()
     reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
     vectorize = default_vectorize() if vectorize is None else vectorize
-    program = _program(mesh, layout, task, readout, vectorize)
     with jax.enable_x64(True):
-        out = program(reservoirs, points, jnp.asarray(inputs), jnp.asarray(classes), resets_of(len(classes), starts))
+        if len(classes) <= chunk:
+            program = _program(mesh, layout, task, readout, vectorize)
+            out = program(reservoirs, points, jnp.asarray(inputs), jnp.asarray(classes),
+                          resets_of(len(classes), starts))
+            if progress:
+                progress(len(classes))
+        else:
+            from .nested_chunked import chunked_nested
+            out = chunked_nested(mesh, reservoirs, points, inputs, classes, starts, layout, task, readout,
+                                 vectorize, chunk, progress)
     paper_conf, conf, chosen, inner_err, inner_n, paper_w, sel_w = (np.asarray(x)[:, :n_seeds] for x in out)
     # per grid point, (seed, fold): the reservoir candidate whose chosen readout candidate has
     # the least pooled inner error (ties: the earlier candidate)

@@ -237,3 +237,55 @@ def test_input_scaling_choice_never_sees_the_test_fold():
     b = nested_cross_validate(res, R.Hyperparameters(), u, planted, task, 3, readout)
     np.testing.assert_array_equal(a.reservoir_chosen[:, :, 0], b.reservoir_chosen[:, :, 0])
     np.testing.assert_array_equal(a.readouts[:, :, 0], b.readouts[:, :, 0])
+
+
+@pytest.mark.parametrize("task_kind, n, chunk", [pytest.param("events", 1500, 97, marks=pytest.mark.slow),
+                                                 ("locations", 240, 4)])
+def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
+    """``nested_chunked`` (three passes over chunks, the state carried; chunks that end inside a
+    sub-block, one shorter than the washout, trajectory restarts inside chunks) chooses and
+    scores exactly as the one-harvest program; fits agree to float64 rounding."""
+    u, c = event_data(n, 3)
+    task = R.Task(3, True) if task_kind == "events" else R.Task(5, False)
+    classes = c if task_kind == "events" else ((np.arange(n) // 37) % 5).astype(np.int32)
+    classes[n // 2: n // 2 + 20] = -1                          # unknown labels count nowhere
+    res = R.make_reservoirs(jax.random.PRNGKey(0), 3, N_IN, R.Architecture(n_neurons=30))
+    readout = Readout(input_scalings=(1.0, 2.0)) if task_kind == "events" else Readout()
+    starts = (0, n // 4, (2 * n) // 3)
+    one = nested_cross_validate(res, R.Hyperparameters(), u, classes, task, 3, readout, starts=starts)
+    done = []
+    chunked = nested_cross_validate(res, R.Hyperparameters(), u, classes, task, 3, readout, starts=starts,
+                                    chunk=chunk, progress=done.append)
+    assert np.isclose(sum(done), n)
+    for field in ("paper_confusion", "confusion", "chosen", "inner_error", "inner_samples", "reservoir_chosen"):
+        np.testing.assert_array_equal(getattr(chunked, field), getattr(one, field), err_msg=field)
+    for field in ("paper_readouts", "readouts"):
+        np.testing.assert_allclose(getattr(chunked, field), getattr(one, field), rtol=1e-6, atol=1e-7, err_msg=field)
+
+
+def test_predictions_and_models_in_chunks_equal_one_harvest(monkeypatch):
+    """``crossval.predict`` and the model's fit and prediction, harvested in chunks (the last
+    one padded, restarts inside chunks), equal one harvest of the whole sequence."""
+    from rcnav.reservoir import model as M
+
+    n = 700
+    u, c = event_data(n, 4)
+    task = R.Task(3, True)
+    starts = (0, 250, 530)
+    res = R.make_reservoirs(jax.random.PRNGKey(1), 2, N_IN, R.Architecture(n_neurons=30))
+    w = np.random.default_rng(0).standard_normal((2, 31, 2))
+    whole = R.predict(res, R.Hyperparameters(), u, w, task, starts)
+    parts = R.predict(res, R.Hyperparameters(), u, w, task, starts, chunk=64)
+    np.testing.assert_allclose(parts[0], whole[0], rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(parts[1], whole[1])
+    hyper = R.Hyperparameters(*(np.full(2, v, np.float32) for v in R.Hyperparameters()._replace(ridge=1e-3)))
+    fitted = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, "paper", (), starts)
+    monkeypatch.setattr(M, "CHUNK", 64)
+    chunked = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, "paper", (), starts)
+    np.testing.assert_allclose(chunked.readouts, fitted.readouts, rtol=1e-6, atol=1e-8)
+    monkeypatch.setattr(M, "CHUNK", 16_384)
+    out_whole, cls_whole = M.predict_model(fitted, u, starts)
+    monkeypatch.setattr(M, "CHUNK", 64)
+    out_parts, cls_parts = M.predict_model(fitted, u, starts)
+    np.testing.assert_allclose(out_parts, out_whole, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(cls_parts, cls_whole)

@@ -1,0 +1,94 @@
+"""Memory of the nested selection against the length of the data: one harvest in memory
+(up to ``reservoir.chunks.CHUNK`` samples) against three passes over chunks.
+
+Each length runs in a fresh process (its own peak resident memory, ``VmHWM``), with the
+nested selection as ``rcnav train`` runs it (3 outer folds, the default candidates, one
+XLA device per core), on synthetic sequences shaped like exp. 3's (35 inputs in [0, 1],
+64 location classes, each held for 50 samples, a trajectory restart every 3,600 samples).
+A flat peak over lengths is what the chunked path is for; the throughput is
+reservoir-samples (samples x seeds) per second of the whole selection (three harvests).
+
+    python bench/nested_memory.py [--samples 20000,100000,1000000] [--seeds 2] [--neurons 400]
+                                  [--out bench/results/nested-memory-cpu2.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+
+
+def child(samples: int, seeds: int, neurons: int, chunk: int | None) -> dict:
+    """Runs one selection in this process; returns its figures."""
+    if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                                   f" --xla_force_host_platform_device_count={os.cpu_count() or 1}").strip()
+    import jax
+    import numpy as np
+
+    from rcnav import reservoir as R
+    from rcnav.reservoir.chunks import CHUNK
+    from rcnav.reservoir.nested import Readout, nested_cross_validate
+
+    rng = np.random.default_rng(0)
+    t = np.arange(samples)[:, None]
+    inputs = (0.5 + 0.4 * np.sin(2 * np.pi * t / rng.uniform(20, 400, 35) + rng.uniform(0, 6, 35))
+              + 0.05 * rng.standard_normal((samples, 35))).clip(0, 1).astype(np.float32)
+    classes = ((np.arange(samples) // 50) % 64).astype(np.int32)
+    starts = tuple(range(0, samples, 3600))
+    reservoirs = R.make_reservoirs(jax.random.PRNGKey(0), seeds, 35, R.Architecture(n_neurons=neurons))
+    chunk = CHUNK if chunk is None else chunk
+    begin = time.perf_counter()
+    result = nested_cross_validate(reservoirs, R.Hyperparameters(), inputs, classes, R.Task(64, False), 3,
+                                   Readout(), starts=starts, chunk=chunk)
+    seconds = time.perf_counter() - begin
+    assert result.confusion[0, :, :, 1].sum() == seeds * samples        # every sample scored once
+    peak = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM"))
+    return {"samples": samples, "chunk": chunk, "passes": 1 if samples <= chunk else 3, "seconds": seconds,
+            "peak_mib": peak / 1024, "rate": samples * seeds / seconds}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", default="20000,100000,1000000", help="comma-separated lengths")
+    parser.add_argument("--seeds", type=int, default=2)
+    parser.add_argument("--neurons", type=int, default=400)
+    parser.add_argument("--chunk", type=int, default=None, help="samples at once (default: reservoir.chunks.CHUNK)")
+    parser.add_argument("--in-memory-up-to", type=int, default=100_000,
+                        help="also run lengths up to this one as one harvest in memory (chunk = length)")
+    parser.add_argument("--out", default=None)
+    parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child is not None:
+        print(json.dumps(child(args.child, args.seeds, args.neurons, args.chunk)))
+        return
+    rows = []
+    for n in (int(v) for v in args.samples.split(",")):
+        for chunk in [args.chunk] + ([n] if n <= args.in_memory_up_to else []):
+            cmd = [sys.executable, __file__, "--child", str(n), "--seeds", str(args.seeds),
+                   "--neurons", str(args.neurons)] + ([] if chunk is None else ["--chunk", str(chunk)])
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+            rows.append(json.loads(out.strip().splitlines()[-1]))
+            print(rows[-1], file=sys.stderr)
+    lines = [f"Nested selection (3 outer folds, default candidates), {args.seeds} reservoirs of {args.neurons} "
+             f"neurons, synthetic exp-3-shaped data, {platform.machine()}, {os.cpu_count()} cores, one process "
+             "per length", "",
+             "| samples | chunk | passes | seconds | peak RSS MiB | reservoir-samples/s |",
+             "|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['samples']:,} | {r['chunk']:,} | {r['passes']} | {r['seconds']:.1f} | "
+                     f"{r['peak_mib']:,.0f} | {r['rate']:,.0f} |")
+    table = "\n".join(lines)
+    print(table)
+    if args.out:
+        with open(args.out, "w") as f:
+            f.write(table + "\n")
+
+
+if __name__ == "__main__":
+    main()
