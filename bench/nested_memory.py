@@ -67,9 +67,11 @@ def main() -> None:
     if args.child is not None:
         print(json.dumps(child(args.child, args.seeds, args.neurons, args.chunk)))
         return
+    from rcnav.reservoir.chunks import CHUNK
     rows = []
     for n in (int(v) for v in args.samples.split(",")):
-        for chunk in [args.chunk] + ([n] if n <= args.in_memory_up_to else []):
+        default = args.chunk or CHUNK
+        for chunk in [args.chunk] + ([n] if default < n <= args.in_memory_up_to else []):
             cmd = [sys.executable, __file__, "--child", str(n), "--seeds", str(args.seeds),
                    "--neurons", str(args.neurons)] + ([] if chunk is None else ["--chunk", str(chunk)])
             out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
