@@ -6,9 +6,10 @@ nested selection as ``rcnav train`` runs it (3 outer folds, the default candidat
 XLA device per core), on synthetic sequences shaped like exp. 3's (35 inputs in [0, 1],
 64 location classes, each held for 50 samples, a trajectory restart every 3,600 samples).
 A flat peak over lengths is what the chunked path is for; the throughput is
-reservoir-samples (samples x seeds) per second of the whole selection (three harvests).
+reservoir-samples (samples x seeds) per second of the whole selection (three harvests). On
+a GPU the device's peak memory is given too (a row that runs out of it says so).
 
-    python bench/nested_memory.py [--samples 20000,100000,1000000] [--seeds 2] [--neurons 400]
+    python bench/nested_memory.py [--samples 20000,100000,1000000] [--seeds 2] [--neurons 400,1000]
                                   [--out bench/results/nested-memory-cpu2.md]
 """
 
@@ -49,15 +50,17 @@ def child(samples: int, seeds: int, neurons: int, chunk: int | None) -> dict:
     seconds = time.perf_counter() - begin
     assert result.confusion[0, :, :, 1].sum() == seeds * samples        # every sample scored once
     peak = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM"))
-    return {"samples": samples, "chunk": chunk, "passes": 1 if samples <= chunk else 3, "seconds": seconds,
-            "peak_mib": peak / 1024, "rate": samples * seeds / seconds}
+    stats = jax.local_devices()[0].memory_stats() or {}
+    return {"samples": samples, "neurons": neurons, "chunk": chunk, "passes": 1 if samples <= chunk else 3,
+            "seconds": seconds, "peak_mib": peak / 1024, "device_peak_mib": stats.get("peak_bytes_in_use", 0) / 2**20,
+            "rate": samples * seeds / seconds}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", default="20000,100000,1000000", help="comma-separated lengths")
     parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--neurons", type=int, default=400)
+    parser.add_argument("--neurons", default="400", help="comma-separated reservoir sizes")
     parser.add_argument("--chunk", type=int, default=None, help="samples at once (default: reservoir.chunks.CHUNK)")
     parser.add_argument("--in-memory-up-to", type=int, default=100_000,
                         help="also run lengths up to this one as one harvest in memory (chunk = length)")
@@ -65,26 +68,34 @@ def main() -> None:
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
-        print(json.dumps(child(args.child, args.seeds, args.neurons, args.chunk)))
+        print(json.dumps(child(args.child, args.seeds, int(args.neurons), args.chunk)))
         return
     from rcnav.reservoir.chunks import CHUNK
     rows = []
-    for n in (int(v) for v in args.samples.split(",")):
-        default = args.chunk or CHUNK
-        for chunk in [args.chunk] + ([n] if default < n <= args.in_memory_up_to else []):
-            cmd = [sys.executable, __file__, "--child", str(n), "--seeds", str(args.seeds),
-                   "--neurons", str(args.neurons)] + ([] if chunk is None else ["--chunk", str(chunk)])
-            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
-            rows.append(json.loads(out.strip().splitlines()[-1]))
-            print(rows[-1], file=sys.stderr)
-    lines = [f"Nested selection (3 outer folds, default candidates), {args.seeds} reservoirs of {args.neurons} "
-             f"neurons, synthetic exp-3-shaped data, {platform.machine()}, {os.cpu_count()} cores, one process "
-             "per length", "",
-             "| samples | chunk | passes | seconds | peak RSS MiB | reservoir-samples/s |",
-             "|---:|---:|---:|---:|---:|---:|"]
+    for neurons in (int(v) for v in args.neurons.split(",")):
+        for n in (int(v) for v in args.samples.split(",")):
+            default = args.chunk or CHUNK
+            for chunk in [args.chunk] + ([n] if default < n <= args.in_memory_up_to else []):
+                cmd = [sys.executable, __file__, "--child", str(n), "--seeds", str(args.seeds),
+                       "--neurons", str(neurons)] + ([] if chunk is None else ["--chunk", str(chunk)])
+                run = subprocess.run(cmd, capture_output=True, text=True)
+                if run.returncode == 0:
+                    rows.append(json.loads(run.stdout.strip().splitlines()[-1]))
+                else:      # e.g. out of device memory: the row says so
+                    last = (run.stderr.strip().splitlines() or ["?"])[-1][:160]
+                    rows.append({"samples": n, "neurons": neurons, "chunk": chunk or default, "failed": last})
+                print(rows[-1], file=sys.stderr)
+    device = f"{platform.machine()}, {os.cpu_count()} cores"
+    lines = [f"Nested selection (3 outer folds, default candidates), {args.seeds} reservoirs, synthetic "
+             f"exp-3-shaped data, {device}, one process per row", "",
+             "| neurons | samples | chunk | passes | seconds | peak RSS MiB | peak device MiB | reservoir-samples/s |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        lines.append(f"| {r['samples']:,} | {r['chunk']:,} | {r['passes']} | {r['seconds']:.1f} | "
-                     f"{r['peak_mib']:,.0f} | {r['rate']:,.0f} |")
+        if "failed" in r:
+            lines.append(f"| {r['neurons']} | {r['samples']:,} | {r['chunk']:,} | failed: {r['failed']} | | | | |")
+            continue
+        lines.append(f"| {r['neurons']} | {r['samples']:,} | {r['chunk']:,} | {r['passes']} | {r['seconds']:.1f} | "
+                     f"{r['peak_mib']:,.0f} | {r['device_peak_mib']:,.0f} | {r['rate']:,.0f} |")
     table = "\n".join(lines)
     print(table)
     if args.out:
