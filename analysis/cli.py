@@ -459,6 +459,9 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--chunk", type=_positive_int,
                    help="samples harvested at once (default: 4096 for the paper readout, 16384 for the nested "
                         "selection, which takes three passes over longer data)")
+    t.add_argument("--seeds-at-once", dest="seeds_at_once", type=_positive_int,
+                   help="nested: reservoirs computed together (default all; fewer bound the memory of large "
+                        "reservoirs, whose sums grow as neurons^2)")
     t.add_argument("--out", required=True, help="output folder")
     t.add_argument("--save", metavar="MODEL.npz",
                    help="also write the reported readout refitted on all training samples (the reservoirs' "

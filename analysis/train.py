@@ -71,6 +71,7 @@ class TrainConfig:
     bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
     ridge: tuple[float, ...] | None = None   # paper: the grid (default 0); nested: the candidates
     chunk: int | None = None             # samples harvested at once (None: 4096 paper, 16384 nested)
+    seeds_at_once: int | None = None     # nested: reservoirs computed together (None: all)
     readout: Readout = "nested"
     inner_folds: int = 5                 # nested: inner folds per outer fold, at least
     washout: int = 5                     # nested: samples after each sub-block boundary left out
@@ -87,6 +88,8 @@ class TrainConfig:
             raise TrainError(f"folds = {self.folds}: must be >= 2")
         if self.chunk is not None and self.chunk < 1:
             raise TrainError(f"chunk = {self.chunk}: must be >= 1")
+        if self.seeds_at_once is not None and self.seeds_at_once < 1:
+            raise TrainError(f"seeds_at_once = {self.seeds_at_once}: must be >= 1")
         if self.readout not in READOUTS:
             raise TrainError(f"readout = {self.readout!r}: must be one of {', '.join(READOUTS)}")
         self.architecture()
@@ -318,7 +321,7 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
         else:
             result = nested_cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
                                            config.nested_readout(), starts=starts, chunk=config.chunk or CHUNK,
-                                           progress=progress)
+                                           progress=progress, seeds_at_once=config.seeds_at_once)
             confusion, paper = result.confusion, result.paper_confusion
             picked = result._replace(readouts=result.readouts[:, :prediction_seeds],
                                      chosen=result.chosen[:, :prediction_seeds],

@@ -24,7 +24,7 @@ import sys
 import time
 
 
-def child(samples: int, seeds: int, neurons: int, chunk: int | None) -> dict:
+def child(samples: int, seeds: int, neurons: int, chunk: int | None, at_once: int | None) -> dict:
     """Runs one selection in this process; returns its figures."""
     if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
@@ -46,13 +46,14 @@ def child(samples: int, seeds: int, neurons: int, chunk: int | None) -> dict:
     chunk = CHUNK if chunk is None else chunk
     begin = time.perf_counter()
     result = nested_cross_validate(reservoirs, R.Hyperparameters(), inputs, classes, R.Task(64, False), 3,
-                                   Readout(), starts=starts, chunk=chunk)
+                                   Readout(), starts=starts, chunk=chunk, seeds_at_once=at_once)
     seconds = time.perf_counter() - begin
     assert result.confusion[0, :, :, 1].sum() == seeds * samples        # every sample scored once
     peak = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM"))
     stats = jax.local_devices()[0].memory_stats() or {}
-    return {"samples": samples, "neurons": neurons, "chunk": chunk, "passes": 1 if samples <= chunk else 3,
-            "seconds": seconds, "peak_mib": peak / 1024, "device_peak_mib": stats.get("peak_bytes_in_use", 0) / 2**20,
+    return {"samples": samples, "neurons": neurons, "at_once": at_once or seeds, "chunk": chunk,
+            "passes": 1 if samples <= chunk else 3, "seconds": seconds, "peak_mib": peak / 1024,
+            "device_peak_mib": stats.get("peak_bytes_in_use", 0) / 2**20,
             "rate": samples * seeds / seconds}
 
 
@@ -62,13 +63,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--neurons", default="400", help="comma-separated reservoir sizes")
     parser.add_argument("--chunk", type=int, default=None, help="samples at once (default: reservoir.chunks.CHUNK)")
+    parser.add_argument("--seeds-at-once", type=int, default=None, help="reservoirs computed together (default all)")
     parser.add_argument("--in-memory-up-to", type=int, default=100_000,
                         help="also run lengths up to this one as one harvest in memory (chunk = length)")
     parser.add_argument("--out", default=None)
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
-        print(json.dumps(child(args.child, args.seeds, int(args.neurons), args.chunk)))
+        print(json.dumps(child(args.child, args.seeds, int(args.neurons), args.chunk, args.seeds_at_once)))
         return
     from rcnav.reservoir.chunks import CHUNK
     rows = []
@@ -77,24 +79,28 @@ def main() -> None:
             default = args.chunk or CHUNK
             for chunk in [args.chunk] + ([n] if default < n <= args.in_memory_up_to else []):
                 cmd = [sys.executable, __file__, "--child", str(n), "--seeds", str(args.seeds),
-                       "--neurons", str(neurons)] + ([] if chunk is None else ["--chunk", str(chunk)])
+                       "--neurons", str(neurons)] + ([] if chunk is None else ["--chunk", str(chunk)]) + \
+                    ([] if args.seeds_at_once is None else ["--seeds-at-once", str(args.seeds_at_once)])
                 run = subprocess.run(cmd, capture_output=True, text=True)
                 if run.returncode == 0:
                     rows.append(json.loads(run.stdout.strip().splitlines()[-1]))
                 else:      # e.g. out of device memory: the row says so
                     last = (run.stderr.strip().splitlines() or ["?"])[-1][:160]
-                    rows.append({"samples": n, "neurons": neurons, "chunk": chunk or default, "failed": last})
+                    rows.append({"samples": n, "neurons": neurons, "at_once": args.seeds_at_once or args.seeds,
+                                 "chunk": chunk or default, "failed": last})
                 print(rows[-1], file=sys.stderr)
     device = f"{platform.machine()}, {os.cpu_count()} cores"
     lines = [f"Nested selection (3 outer folds, default candidates), {args.seeds} reservoirs, synthetic "
              f"exp-3-shaped data, {device}, one process per row", "",
-             "| neurons | samples | chunk | passes | seconds | peak RSS MiB | peak device MiB | reservoir-samples/s |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| neurons | samples | seeds at once | chunk | passes | seconds | peak RSS MiB | peak device MiB "
+             "| reservoir-samples/s |", "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if "failed" in r:
-            lines.append(f"| {r['neurons']} | {r['samples']:,} | {r['chunk']:,} | failed: {r['failed']} | | | | |")
+            lines.append(f"| {r['neurons']} | {r['samples']:,} | {r['at_once']} | {r['chunk']:,} | failed: "
+                         f"{r['failed']} | | | | |")
             continue
-        lines.append(f"| {r['neurons']} | {r['samples']:,} | {r['chunk']:,} | {r['passes']} | {r['seconds']:.1f} | "
+        lines.append(f"| {r['neurons']} | {r['samples']:,} | {r['at_once']} | {r['chunk']:,} | {r['passes']} | "
+                     f"{r['seconds']:.1f} | "
                      f"{r['peak_mib']:,.0f} | {r['device_peak_mib']:,.0f} | {r['rate']:,.0f} |")
     table = "\n".join(lines)
     print(table)

@@ -380,7 +380,8 @@ def _expand(grid: Hyperparameters, readout: Readout) -> tuple[Hyperparameters, l
 def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
                           classes: np.ndarray, task: Task, n_folds: int, readout: Readout = Readout(),
                           vectorize: bool | None = None, starts: tuple[int, ...] = (0,), chunk: int = CHUNK,
-                          progress: Callable[[float], None] | None = None) -> NestedResult:
+                          progress: Callable[[float], None] | None = None,
+                          seeds_at_once: int | None = None) -> NestedResult:
     """Cross-validates the paper's readout and the nested-selected one on one harvest.
 
     Args:
@@ -392,14 +393,18 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
       starts: where each trajectory of a concatenation starts (its state starts from zero);
         with at least ``n_folds`` trajectories the outer folds hold whole trajectories
         (:func:`grouped_bounds`).
-
       chunk: a sequence of at most ``chunk`` samples is harvested at once, in one compiled
         call (memory grows with T x neurons per reservoir in flight); a longer one in three
         passes over chunks of that size (``nested_chunked``: memory bounded by the chunk).
       progress: called with a number of samples as the work proceeds (the calls add up to T).
+      seeds_at_once: reservoirs computed together (None: all); fewer bound the memory of large
+        reservoirs (each one's sums and fits grow as neurons^2) at the cost of parallelism.
+        Each reservoir's arithmetic is its own, so the results do not depend on it.
     """
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
+    if seeds_at_once is not None and seeds_at_once < 1:
+        raise ReservoirConfigError(f"seeds_at_once = {seeds_at_once!r}: must be >= 1")
     inputs, classes = check_inputs(reservoirs, inputs, classes, task)
     readout.validate(task)
     bounds = grouped_bounds(len(classes), n_folds, starts)
@@ -407,20 +412,26 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     grid = as_grid(hyper)
     points, rows, own, res_candidates = _expand(grid, readout)
     mesh = seed_mesh()
-    reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
+    n_seeds = reservoirs.w_unit.shape[0]
     vectorize = default_vectorize() if vectorize is None else vectorize
-    with jax.enable_x64(True):
-        if len(classes) <= chunk:
-            program = _program(mesh, layout, task, readout, vectorize)
-            out = program(reservoirs, points, jnp.asarray(inputs), jnp.asarray(classes),
-                          resets_of(len(classes), starts))
-            if progress:
-                progress(len(classes))
-        else:
-            from .nested_chunked import chunked_nested
-            out = chunked_nested(mesh, reservoirs, points, inputs, classes, starts, layout, task, readout,
-                                 vectorize, chunk, progress)
-    paper_conf, conf, chosen, inner_err, inner_n, paper_w, sel_w = (np.asarray(x)[:, :n_seeds] for x in out)
+    group = n_seeds if seeds_at_once is None else min(seeds_at_once, n_seeds)
+    outs = []
+    for first in range(0, n_seeds, group):
+        part, n_part = shard_seeds(jax.tree.map(lambda x: x[first:first + group], reservoirs), mesh)
+        with jax.enable_x64(True):
+            if len(classes) <= chunk:
+                program = _program(mesh, layout, task, readout, vectorize)
+                out = program(part, points, jnp.asarray(inputs), jnp.asarray(classes),
+                              resets_of(len(classes), starts))
+                if progress:
+                    progress(len(classes) * n_part / n_seeds)
+            else:
+                from .nested_chunked import chunked_nested
+                share = None if progress is None else (lambda m: progress(m * n_part / n_seeds))
+                out = chunked_nested(mesh, part, points, inputs, classes, starts, layout, task, readout,
+                                     vectorize, chunk, share)
+        outs.append([np.asarray(x)[:, :n_part] for x in out])
+    paper_conf, conf, chosen, inner_err, inner_n, paper_w, sel_w = (np.concatenate(x, axis=1) for x in zip(*outs))
     # per grid point, (seed, fold): the reservoir candidate whose chosen readout candidate has
     # the least pooled inner error (ties: the earlier candidate)
     best = np.take_along_axis(inner_err, chosen[..., None], axis=-1)[..., 0]       # (P, S, k)

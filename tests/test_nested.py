@@ -257,10 +257,15 @@ def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
     chunked = nested_cross_validate(res, R.Hyperparameters(), u, classes, task, 3, readout, starts=starts,
                                     chunk=chunk, progress=done.append)
     assert np.isclose(sum(done), n)
-    for field in ("paper_confusion", "confusion", "chosen", "inner_error", "inner_samples", "reservoir_chosen"):
-        np.testing.assert_array_equal(getattr(chunked, field), getattr(one, field), err_msg=field)
-    for field in ("paper_readouts", "readouts"):
-        np.testing.assert_allclose(getattr(chunked, field), getattr(one, field), rtol=1e-6, atol=1e-7, err_msg=field)
+    runs = [chunked]
+    if task_kind == "locations":     # reservoirs one at a time (seeds_at_once) give the same results
+        runs.append(nested_cross_validate(res, R.Hyperparameters(), u, classes, task, 3, readout, starts=starts,
+                                          chunk=chunk, seeds_at_once=1))
+    for run in runs:
+        for field in ("paper_confusion", "confusion", "chosen", "inner_error", "inner_samples", "reservoir_chosen"):
+            np.testing.assert_array_equal(getattr(run, field), getattr(one, field), err_msg=field)
+        for field in ("paper_readouts", "readouts"):
+            np.testing.assert_allclose(getattr(run, field), getattr(one, field), rtol=1e-6, atol=1e-7, err_msg=field)
 
 
 def test_predictions_and_models_in_chunks_equal_one_harvest(monkeypatch):
