@@ -4,6 +4,8 @@ the outer folds hold whole trajectories when there are enough."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -66,6 +68,12 @@ def test_several_stores_train_as_their_concatenation_restarted(stores):
     # each fold is one whole trajectory: its test samples are that trajectory's labelled ones
     tested = result.confusion[0, 0, :, 1].sum(axis=(-2, -1))
     assert tested.tolist() == [220] * 4
+    # in passes over chunks of 100 samples (restarts inside chunks): the same training
+    chunked = train(data, dataclasses.replace(config, chunk=100))
+    np.testing.assert_array_equal(chunked.confusion, result.confusion)
+    np.testing.assert_array_equal(chunked.paper_confusion, result.paper_confusion)
+    assert chunked.selection == result.selection
+    np.testing.assert_array_equal(chunked.predictions["predicted"], result.predictions["predicted"])
 
 
 @pytest.mark.slow
