@@ -318,6 +318,19 @@ def cmd_learning_curve(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    _host_devices()
+    from rcnav.analysis.sweep import SweepConfig, sweep
+
+    given = {f: getattr(args, f) for f in ("spectral_radius", "input_scaling", "leak_rate", "neurons", "resample")
+             if getattr(args, f) is not None}
+    config = SweepConfig(experiment=args.experiment, seeds=args.seeds, key=args.key, data=args.data, **given)
+    rows = sweep(args.out, config, progress=not args.quiet, overwrite=args.overwrite)
+    print((Path(args.out) / "sweep.md").read_text())
+    print(f"wrote {args.out}/sweep.csv, sweep.md and the heat maps ({len(rows)} points)")
+    return 0
+
+
 def cmd_render(args) -> int:
     from rcnav.analysis.render import RenderConfig, render, render_many
 
@@ -493,6 +506,24 @@ def parser() -> argparse.ArgumentParser:
     lc.add_argument("--out", required=True, help="output folder (trajectories under DIR/data are reused)")
     lc.add_argument("--quiet", action="store_true")
     lc.set_defaults(run=cmd_learning_curve)
+
+    sw = sub.add_parser("sweep", help="test error over a grid of reservoir hyperparameters (resumable; table "
+                                      "and heat maps)")
+    sw.add_argument("--experiment", type=_positive_int, default=3, help="the paper's experiment 1-5 (default 3)")
+    sw.add_argument("--data", help="a store with full-rate readings (default: the experiment's trajectory 0 at "
+                                   "the paper's length, generated under DIR/data)")
+    sw.add_argument("--spectral-radius", dest="spectral_radius", type=_floats,
+                    help="comma-separated (default 0,0.5,0.95,1.2,1.5)")
+    sw.add_argument("--input-scaling", dest="input_scaling", type=_floats, help="comma-separated (default 0.5,1,2)")
+    sw.add_argument("--leak-rate", dest="leak_rate", type=_floats, help="comma-separated (default 0.5,1)")
+    sw.add_argument("--neurons", type=_ints, help="reservoir sizes (default 100,400)")
+    sw.add_argument("--resample", type=_ints, help="resampling factors, from the full-rate readings (default 100)")
+    sw.add_argument("--seeds", type=_positive_int, default=5, help="reservoirs per point (default 5)")
+    sw.add_argument("--key", type=int, default=0, help="the reservoirs come from jax.random.PRNGKey(key)")
+    sw.add_argument("--out", required=True, help="output folder (a sweep there is continued)")
+    sw.add_argument("--overwrite", action="store_true", default=False, help="start the sweep in --out anew")
+    sw.add_argument("--quiet", action="store_true")
+    sw.set_defaults(run=cmd_sweep)
 
     v = sub.add_parser("render", help="off-screen MP4 of recorded trajectories (OSMesa)")
     v.add_argument("--data", nargs="+", required=True, help="one or more stores")
