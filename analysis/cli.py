@@ -211,7 +211,8 @@ def cmd_train(args) -> int:
     data = load_trajectories(stores[:len(stores) - held], config.task, washout)
     held_out = load_trajectories(stores[len(stores) - held:], config.task, washout) if held else None
     n = len(data.classes)
-    passes = 2 if config.readout == "paper" and n > (config.chunk or 4096) else 1   # nested: its calls add up to n
+    from rcnav.reservoir.crossval import DEFAULT_CHUNK
+    passes = 2 if config.readout == "paper" and n > (config.chunk or DEFAULT_CHUNK) else 1   # nested: calls add to n
     with tqdm(total=n * passes, unit="sample", unit_scale=True, disable=args.quiet,
               desc=f"{config.task}, {config.seeds} seeds x {config.folds} folds") as bar:
         result = train(data, config, progress=bar.update, held_out=held_out, model=save is not None)

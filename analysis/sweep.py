@@ -1,5 +1,6 @@
 """Hyperparameter sweeps (``rcnav sweep``): test error over a grid of the reservoir's
-hyperparameters for one of the paper's experiments, the seeds vmapped.
+hyperparameters for one of the paper's experiments, the seeds batched as in ``rcnav train``
+(split over the devices; vmapped on accelerators, looped over on a CPU).
 
 Axes: spectral radius, input scaling and leak rate (every combination is a grid point of one
 ``nested_cross_validate`` call, so they share one compiled program), reservoir size and
@@ -12,9 +13,10 @@ without regenerating anything. Every point is cross-validated with the nested se
 Output under ``--out``: ``sweep.csv`` (one row per point, rewritten atomically after each
 batch: a killed sweep continues with the batches it has not finished, and a sweep of more
 values adds their rows), ``sweep.json`` (what the rows depend on; a sweep of another
-experiment, seed count or key refuses the folder), ``sweep.md`` (the table) and one
-``sweep_<a>_<b>.png`` heat map per pair of axes with several values (each cell: the least
-mean test error over the other axes; the paper's point marked where the grid holds it).
+experiment, seed count, key or data refuses the folder, as does a ``sweep.csv`` without it),
+``sweep.md`` (the table) and one ``sweep_<a>_<b>.png`` heat map per pair of axes with
+several values (each cell: the least mean test error over the other axes; the paper's point
+marked where the grid holds it). ``--overwrite`` removes all of these first.
 """
 
 from __future__ import annotations
@@ -72,15 +74,24 @@ class SweepConfig:
                     validate_hyperparameters(Hyperparameters(**{name: v}))
                 except ReservoirConfigError as exc:
                     raise SweepError(str(exc)) from None
+        from rcnav.reservoir.config import MAX_NEURONS
+        from rcnav.reservoir.nested import Readout, make_layout
+
         steps = self.steps
-        for name in ("neurons", "resample"):
+        for name, top in (("neurons", MAX_NEURONS), ("resample", steps)):
             for v in getattr(self, name):
-                if int(v) != v or v < 1:
-                    raise SweepError(f"{name} = {v!r}: must be an integer >= 1")
+                if int(v) != v or not 1 <= v <= top:
+                    raise SweepError(f"{name} = {v!r}: must be an integer in [1, {top}]")
+        whose = "the experiment's" if self.data is None else "the store's"
+        folds = EXPERIMENTS[self.experiment - 1].folds
         for f in self.resample:
-            if steps % f or steps // f < 2 * EXPERIMENTS[self.experiment - 1].folds:
-                raise SweepError(f"resample = {f}: must divide the experiment's {steps} control steps into "
-                                 "enough samples for its folds")
+            if steps % f:
+                raise SweepError(f"resample = {f}: must divide {whose} {steps} control steps")
+            try:        # the nested selection's sub-blocks must outlast its washout
+                make_layout(steps // f, folds, Readout().inner_folds, Readout().washout)
+            except ReservoirConfigError as exc:
+                raise SweepError(f"resample = {f}: {steps // f} samples are too few for {folds} folds ({exc})") \
+                    from None
         return self
 
     @property
@@ -211,6 +222,12 @@ def sweep(out: str | Path, config: SweepConfig, progress: bool = True, overwrite
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     meta = out / "sweep.json"
+    if overwrite:
+        for old in [out / "sweep.csv", out / "sweep.md", *out.glob("sweep_*.png")]:
+            old.unlink(missing_ok=True)
+    elif (out / "sweep.csv").exists() and not meta.exists():
+        raise SweepError(f"--out {str(out)!r}: holds a sweep.csv without its sweep.json (what its rows were "
+                         "computed from); pass --overwrite to start it anew")
     if meta.exists() and not overwrite:
         before = json.loads(meta.read_text())
         if before != config.identity():
@@ -218,8 +235,6 @@ def sweep(out: str | Path, config: SweepConfig, progress: bool = True, overwrite
                              if before.get(k) != v)
             raise SweepError(f"--out {str(out)!r}: holds a sweep of another configuration ({diff}); "
                              "pass --overwrite to start it anew")
-    elif overwrite and (out / "sweep.csv").exists():
-        (out / "sweep.csv").unlink()
     meta.write_text(json.dumps(config.identity()))
     store = dataset(out, config, progress)
     rows = read_rows(out / "sweep.csv")
@@ -253,7 +268,8 @@ def table(rows: list[dict], config: SweepConfig) -> str:
              f"Least mean test error (selected readout): {100 * best['selected_test']:.1f} % at "
              + ", ".join(f"{a} {best[a]:g}" for a in AXES) + f"; the paper's figure {100 * e.paper_test:.1f} %.", "",
              "| " + " | ".join(a.replace("_", " ") for a in AXES)
-             + " | test error, selected | test error, paper's readout | train error, selected | s per point |",
+             + " | test error, selected | test error, paper's readout | train error, selected "
+             "| s per point (compilation included) |",
              "|" + "---:|" * (len(AXES) + 4)]
     for r in sorted(rows, key=_key):
         lines.append("| " + " | ".join(f"{r[a]:g}" for a in AXES)

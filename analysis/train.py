@@ -90,6 +90,9 @@ class TrainConfig:
             raise TrainError(f"chunk = {self.chunk}: must be >= 1")
         if self.seeds_at_once is not None and self.seeds_at_once < 1:
             raise TrainError(f"seeds_at_once = {self.seeds_at_once}: must be >= 1")
+        if self.seeds_at_once is not None and self.readout == "paper":
+            raise TrainError(f"seeds_at_once = {self.seeds_at_once}: applies to the nested selection only "
+                             "(readout = 'paper' computes every reservoir together)")
         if self.readout not in READOUTS:
             raise TrainError(f"readout = {self.readout!r}: must be one of {', '.join(READOUTS)}")
         self.architecture()

@@ -98,13 +98,15 @@ def _second_pass(res, x0, readouts, grid, u, classes, length, fold, *, task, vec
                  (grid, x0, readouts), vectorize)
 
 
-def seed_mesh() -> Mesh:
-    """All devices of the default backend on one axis: reservoirs are split over them.
+def seed_mesh(n_seeds: int | None = None) -> Mesh:
+    """The devices of the default backend on one axis: reservoirs are split over them (all of
+    them, or no more than ``n_seeds``, so that a few reservoirs are not padded to many devices).
 
     On a CPU, start the process with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
     to get N devices (one per core); ``rcnav train`` does this itself.
     """
-    return Mesh(np.array(jax.devices()), ("seeds",))
+    devices = jax.devices()
+    return Mesh(np.array(devices[:max(1, min(len(devices), n_seeds or len(devices)))]), ("seeds",))
 
 
 @lru_cache(maxsize=64)
@@ -160,7 +162,8 @@ def shard_seeds(reservoirs: Reservoir, mesh: Mesh) -> tuple[Reservoir, int]:
     n_seeds, n_dev = reservoirs.w_unit.shape[0], mesh.devices.size
     padded = -(-n_seeds // n_dev) * n_dev
     if padded != n_seeds:
-        reservoirs = jax.tree.map(lambda x: jnp.concatenate([x, x[:padded - n_seeds]]), reservoirs)
+        again = jnp.asarray(np.arange(padded) % n_seeds)        # fewer seeds than devices repeat too
+        reservoirs = jax.tree.map(lambda x: x[again], reservoirs)
     return reservoirs, n_seeds
 
 
@@ -282,6 +285,8 @@ def predict(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, r
     each trajectory start in ``starts``); harvested ``chunk`` samples at a time (``chunks``)."""
     from .nested import resets_of
 
+    if chunk < 1:
+        raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
     h = _point(hyper)
     inputs = np.asarray(inputs, np.float32)
     n, (n_seeds, size) = len(inputs), reservoirs.w_unit.shape[:2]

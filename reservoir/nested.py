@@ -1,5 +1,6 @@
 """Nested cross-validation of the readout, beside the paper's exact one, on one harvest per
-reservoir and reservoir-hyperparameter candidate.
+reservoir and reservoir-hyperparameter candidate (three, chunk by chunk, for sequences longer
+than a chunk: ``nested_chunked``).
 
 The paper's readout (eqs. 2-4): least squares on fisher-relabelled targets, no
 regularisation, and for events "no event when every output is negative". That rule is
@@ -18,8 +19,9 @@ outer one. The first ``washout`` samples of a sub-block (its *head*, where the s
 carries the previous sub-block's inputs) enter a fit only when the previous sub-block is in
 the same training set, and are never scored in the inner folds. Every split's normal
 equations are a weighted sum of per-sub-block sums (head and body apart), so each
-reservoir is harvested once. The paper's readout is fitted on whole outer training folds
-(no washout) and every sample of an outer test fold is scored, for both readouts.
+reservoir is harvested once (in memory; or in three passes over chunks, ``nested_chunked``).
+The paper's readout is fitted on whole outer training folds (no washout) and every sample
+of an outer test fold is scored, for both readouts.
 
 Candidates are scored by their pooled inner error (ties: the later candidate, i.e. the
 larger ridge); the outer test error of the chosen candidate is reported.
@@ -382,7 +384,8 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
                           vectorize: bool | None = None, starts: tuple[int, ...] = (0,), chunk: int = CHUNK,
                           progress: Callable[[float], None] | None = None,
                           seeds_at_once: int | None = None) -> NestedResult:
-    """Cross-validates the paper's readout and the nested-selected one on one harvest.
+    """Cross-validates the paper's readout and the nested-selected one (one harvest in
+    memory, or three passes over chunks for a sequence longer than ``chunk``).
 
     Args:
       reservoirs: S reservoirs (leading seed axis); hyper: scalars or (H,) grid leaves (their
@@ -397,9 +400,10 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
         call (memory grows with T x neurons per reservoir in flight); a longer one in three
         passes over chunks of that size (``nested_chunked``: memory bounded by the chunk).
       progress: called with a number of samples as the work proceeds (the calls add up to T).
-      seeds_at_once: reservoirs computed together (None: all); fewer bound the memory of large
-        reservoirs (each one's sums and fits grow as neurons^2) at the cost of parallelism.
-        Each reservoir's arithmetic is its own, so the results do not depend on it.
+      seeds_at_once: reservoirs computed together (None: all), split over at most that many
+        devices; fewer bound the memory of large reservoirs (each one's sums and fits grow as
+        neurons^2) at the cost of parallelism. Each reservoir's arithmetic is its own, so the
+        results do not depend on it.
     """
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
@@ -411,12 +415,12 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     layout = make_layout(len(classes), n_folds, readout.inner_folds, readout.washout, bounds)
     grid = as_grid(hyper)
     points, rows, own, res_candidates = _expand(grid, readout)
-    mesh = seed_mesh()
     n_seeds = reservoirs.w_unit.shape[0]
     vectorize = default_vectorize() if vectorize is None else vectorize
     group = n_seeds if seeds_at_once is None else min(seeds_at_once, n_seeds)
     outs = []
     for first in range(0, n_seeds, group):
+        mesh = seed_mesh(min(group, n_seeds - first))      # a group never padded beyond its size
         part, n_part = shard_seeds(jax.tree.map(lambda x: x[first:first + group], reservoirs), mesh)
         with jax.enable_x64(True):
             if len(classes) <= chunk:

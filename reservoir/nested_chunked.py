@@ -16,7 +16,8 @@ A chunk never straddles two sub-blocks (the last chunk of a sub-block is padded,
 padding labelled -1, which counts nowhere). The grid points go one after another; the seeds
 are split over the devices and vmapped (accelerators) or looped over (CPU) as in
 ``nested``. Sums are added in another order than in one pass, so fits agree to float64
-rounding, not bit for bit.
+rounding, not bit for bit; the choices and counts were identical in every test (a near tie
+between candidates could in principle go the other way).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import PartitionSpec as P
 
-from .chunks import padded, spans
+from .chunks import chunk_size, padded, spans
 from .config import Hyperparameters
 from .crossval import _each
 from .network import Reservoir, harvest
@@ -40,9 +41,10 @@ from .readout import FoldStatistics, Task, add_statistics, block_confusion, bloc
 def pieces(layout: Layout, inputs: np.ndarray, classes: np.ndarray, resets: np.ndarray,
            chunk: int) -> Iterator[tuple[int, int, int, jax.Array, jax.Array, jax.Array]]:
     """(sub-block, offset in it, length, inputs, classes, resets) of each chunk, in sequence
-    order, padded to ``chunk`` samples (inputs 0, class -1, no reset)."""
+    order, each padded to ``chunk`` samples (inputs 0, class -1, no reset): pass the chunk
+    size no longer than the longest sub-block (``chunked_nested`` does)."""
     for j, (a, b) in enumerate(zip(layout.starts[:-1], layout.starts[1:])):
-        for start, stop in spans(b - a, chunk):
+        for start, stop in spans(b - a, chunk):     # no chunk beyond the sub-block's own length
             lo, hi = a + start, a + stop
             yield (j, start, stop - start, jnp.asarray(padded(inputs, lo, hi, chunk)),
                    jnp.asarray(padded(classes, lo, hi, chunk, -1)), jnp.asarray(padded(resets, lo, hi, chunk)))
@@ -128,6 +130,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
     the number of samples (so the calls add up to ``len(classes)``).
     """
     first, fits, second, picks, third = _programs(mesh, layout, task, readout, vectorize)
+    chunk = chunk_size(max(np.diff(layout.starts)), chunk)     # sub-blocks shorter than a chunk: no padding beyond
     resets = np.zeros(len(classes), bool)
     resets[np.asarray(starts, np.int64)] = True
     n_points, (n_seeds, n) = len(points.spectral_radius), reservoirs.w_unit.shape[:2]
@@ -176,6 +179,6 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
             conf_sel += np.asarray(conf, np.int64)
             if progress:
                 progress(m * share)
-        results.append((paper_conf, conf_sel, np.asarray(chosen), inner_err, inner_n, np.asarray(paper_readouts),
-                        np.asarray(sel_readouts)))
+        results.append((paper_conf, conf_sel, np.asarray(chosen), inner_err.astype(np.int32),
+                        inner_n.astype(np.int32), np.asarray(paper_readouts), np.asarray(sel_readouts)))
     return tuple(np.stack(parts) for parts in zip(*results))

@@ -284,13 +284,30 @@ def test_predictions_and_models_in_chunks_equal_one_harvest(monkeypatch):
     np.testing.assert_allclose(parts[0], whole[0], rtol=1e-6, atol=1e-6)
     np.testing.assert_array_equal(parts[1], whole[1])
     hyper = R.Hyperparameters(*(np.full(2, v, np.float32) for v in R.Hyperparameters()._replace(ridge=1e-3)))
-    fitted = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, "paper", (), starts)
-    monkeypatch.setattr(M, "CHUNK", 64)
-    chunked = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, "paper", (), starts)
-    np.testing.assert_allclose(chunked.readouts, fitted.readouts, rtol=1e-6, atol=1e-8)
-    monkeypatch.setattr(M, "CHUNK", 16_384)
-    out_whole, cls_whole = M.predict_model(fitted, u, starts)
-    monkeypatch.setattr(M, "CHUNK", 64)
-    out_parts, cls_parts = M.predict_model(fitted, u, starts)
-    np.testing.assert_allclose(out_parts, out_whole, rtol=1e-6, atol=1e-6)
-    np.testing.assert_array_equal(cls_parts, cls_whole)
+    for readout, decisions in (("paper", ()), ("selected", (("threshold", -0.4), ("class", 0.0)))):
+        monkeypatch.setattr(M, "CHUNK", 16_384)
+        fitted = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, readout, decisions, starts)
+        out_whole, cls_whole = M.predict_model(fitted, u, starts)
+        monkeypatch.setattr(M, "CHUNK", 64)
+        chunked = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, readout, decisions, starts)
+        np.testing.assert_allclose(chunked.readouts, fitted.readouts, rtol=1e-6, atol=1e-8, err_msg=readout)
+        out_parts, cls_parts = M.predict_model(fitted, u, starts)
+        np.testing.assert_allclose(out_parts, out_whole, rtol=1e-6, atol=1e-6, err_msg=readout)
+        np.testing.assert_array_equal(cls_parts, cls_whole, err_msg=readout)
+
+
+def test_fewer_reservoirs_than_devices_are_padded_by_repeating_them():
+    """``shard_seeds`` pads a group to the device count by repeating its reservoirs, however
+    few (a group of 1 on 4 devices: 4 copies), and ``seed_mesh`` never takes more devices
+    than reservoirs."""
+    from types import SimpleNamespace
+
+    from rcnav.reservoir.crossval import seed_mesh, shard_seeds
+
+    res = R.make_reservoirs(jax.random.PRNGKey(3), 3, N_IN, R.Architecture(n_neurons=5))
+    for n, devices, want in ((1, 4, [0, 0, 0, 0]), (3, 4, [0, 1, 2, 0]), (3, 2, [0, 1, 2, 0]), (2, 2, [0, 1])):
+        part = jax.tree.map(lambda x: x[:n], res)
+        padded, count = shard_seeds(part, SimpleNamespace(devices=np.empty(devices)))
+        assert count == n
+        np.testing.assert_array_equal(padded.w_unit, np.asarray(res.w_unit)[want])
+    assert seed_mesh(1).devices.size == 1 and seed_mesh().devices.size == jax.device_count()

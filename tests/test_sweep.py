@@ -63,11 +63,21 @@ def test_sweep_rows_are_separate_trainings_and_a_killed_sweep_continues(store, t
     assert row["selected_test"] == pytest.approx(selected.mean(), abs=1e-12)
     assert row["paper_test"] == pytest.approx(paper.mean(), abs=1e-12)
 
-    # done points are not run again; more values add their rows beside the others
+    # done points are not run again ...
+    real = S.run_batch
     monkeypatch.setattr(S, "run_batch", lambda *a: (_ for _ in ()).throw(AssertionError("ran again")))
     again = S.sweep(out, config, progress=False)
     assert [S._key(r) for r in again] == [S._key(r) for r in rows]
     assert [r["selected_test"] for r in again] == [r["selected_test"] for r in rows]
+    # ... and a value more adds its rows beside the others, which stay as they were
+    ran = []
+    monkeypatch.setattr(S, "run_batch", lambda store, c, n, f: ran.append(f) or real(store, c, n, f))
+    more = S.sweep(out, S.SweepConfig(data=str(store), **{**GRID, "resample": (50, 100, 200)}), progress=False)
+    assert ran == [200] and len(more) == 6
+    before = {S._key(r): r["selected_test"] for r in rows}
+    assert all(before[S._key(r)] == r["selected_test"] for r in more if S._key(r) in before)
+    assert S.sweep(out, config, progress=False, overwrite=True) and len(S.read_rows(out / "sweep.csv")) == 4
+    assert sorted(p.name for p in out.glob("sweep_*.png")) == ["sweep_spectral_radius_resample.png"]
 
 
 def test_bad_sweeps_are_refused_by_name(store, tmp_path, capsys):
@@ -79,6 +89,13 @@ def test_bad_sweeps_are_refused_by_name(store, tmp_path, capsys):
         S.SweepConfig(data=str(store), **{**GRID, "leak_rate": (1.5,)}).validate()
     with pytest.raises(S.SweepError, match="data = .*not found"):
         S.SweepConfig(data=str(tmp_path / "none.zarr"), **GRID).validate()
+    with pytest.raises(S.SweepError, match="resample = 2000: 6 samples are too few for 3 folds"):
+        S.SweepConfig(data=str(store), **{**GRID, "resample": (2000,)}).validate()
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    (lone / "sweep.csv").write_text("spectral_radius\n")
+    with pytest.raises(S.SweepError, match="sweep.csv without its sweep.json"):
+        S.sweep(lone, S.SweepConfig(data=str(store), **GRID), progress=False)
     out = tmp_path / "other"
     out.mkdir()
     (out / "sweep.json").write_text('{"experiment": 3}')
