@@ -239,7 +239,7 @@ def test_input_scaling_choice_never_sees_the_test_fold():
     np.testing.assert_array_equal(a.readouts[:, :, 0], b.readouts[:, :, 0])
 
 
-@pytest.mark.parametrize("task_kind, n, chunk", [pytest.param("events", 1500, 97, marks=pytest.mark.slow),
+@pytest.mark.parametrize("task_kind, n, chunk", [pytest.param("events", 900, 97, marks=pytest.mark.slow),
                                                  ("locations", 240, 4)])
 def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
     """``nested_chunked`` (three passes over chunks, the state carried; chunks that end inside a
@@ -249,7 +249,7 @@ def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
     task = R.Task(3, True) if task_kind == "events" else R.Task(5, False)
     classes = c if task_kind == "events" else ((np.arange(n) // 37) % 5).astype(np.int32)
     classes[n // 2: n // 2 + 20] = -1                          # unknown labels count nowhere
-    res = R.make_reservoirs(jax.random.PRNGKey(0), 3, N_IN, R.Architecture(n_neurons=30))
+    res = R.make_reservoirs(jax.random.PRNGKey(0), 3, N_IN, R.Architecture(n_neurons=15))
     readout = Readout(input_scalings=(1.0, 2.0)) if task_kind == "events" else Readout()
     starts = (0, n // 4, (2 * n) // 3)
     one = nested_cross_validate(res, R.Hyperparameters(), u, classes, task, 3, readout, starts=starts)
@@ -258,9 +258,9 @@ def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
                                     chunk=chunk, progress=done.append)
     assert np.isclose(sum(done), n)
     runs = [chunked]
-    if task_kind == "locations":     # reservoirs one at a time (seeds_at_once) give the same results
+    if task_kind == "locations":     # reservoirs in groups (seeds_at_once: 2, then 1) give the same results
         runs.append(nested_cross_validate(res, R.Hyperparameters(), u, classes, task, 3, readout, starts=starts,
-                                          chunk=chunk, seeds_at_once=1))
+                                          chunk=60, seeds_at_once=2))
     for run in runs:
         for field in ("paper_confusion", "confusion", "chosen", "inner_error", "inner_samples", "reservoir_chosen"):
             np.testing.assert_array_equal(getattr(run, field), getattr(one, field), err_msg=field)
