@@ -239,8 +239,8 @@ def test_input_scaling_choice_never_sees_the_test_fold():
     np.testing.assert_array_equal(a.readouts[:, :, 0], b.readouts[:, :, 0])
 
 
-@pytest.mark.parametrize("task_kind, n, chunk", [pytest.param("events", 900, 97, marks=pytest.mark.slow),
-                                                 ("locations", 240, 4)])
+@pytest.mark.slow
+@pytest.mark.parametrize("task_kind, n, chunk", [("events", 900, 97), ("locations", 240, 4)])
 def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
     """``nested_chunked`` (three passes over chunks, the state carried; chunks that end inside a
     sub-block, one shorter than the washout, trajectory restarts inside chunks) chooses and
