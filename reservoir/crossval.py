@@ -160,9 +160,9 @@ def shard_seeds(reservoirs: Reservoir, mesh: Mesh) -> tuple[Reservoir, int]:
     """The reservoirs padded (by repeating the first ones) to a multiple of the mesh's devices,
     and their number before padding."""
     n_seeds, n_dev = reservoirs.w_unit.shape[0], mesh.devices.size
-    padded = -(-n_seeds // n_dev) * n_dev
-    if padded != n_seeds:
-        again = jnp.asarray(np.arange(padded) % n_seeds)        # fewer seeds than devices repeat too
+    total = -(-n_seeds // n_dev) * n_dev
+    if total != n_seeds:
+        again = jnp.asarray(np.arange(total) % n_seeds)        # fewer seeds than devices repeat too
         reservoirs = jax.tree.map(lambda x: x[again], reservoirs)
     return reservoirs, n_seeds
 
@@ -193,7 +193,7 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
     warn_underdetermined(len(classes) - max(np.diff(bounds)), reservoirs.w_unit.shape[-1] + 1, grid.ridge)
     mesh = seed_mesh()
     reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
-    padded = reservoirs.w_unit.shape[0]
+    n_padded = reservoirs.w_unit.shape[0]
     vectorize = default_vectorize() if vectorize is None else vectorize
     fused, first, second, fit = _programs(mesh, bounds, task, vectorize)
 
@@ -210,15 +210,13 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
         def blocks():
             """(fold, length, inputs, classes) chunks, padded to ``chunk`` with class -1."""
             for k, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
-                for start in range(a, b, chunk):
-                    stop = min(start + chunk, b)
-                    pad = chunk - (stop - start)
-                    u = np.pad(inputs[start:stop], ((0, pad), (0, 0)))
-                    c = np.pad(classes[start:stop], (0, pad), constant_values=-1)
-                    yield k, stop - start, jnp.asarray(u), jnp.asarray(c)
+                for start, stop in spans(b - a, chunk):
+                    lo, hi = a + start, a + stop
+                    yield (k, hi - lo, jnp.asarray(padded(inputs, lo, hi, chunk)),
+                           jnp.asarray(padded(classes, lo, hi, chunk, -1)))
 
         h, size = len(grid.spectral_radius), reservoirs.w_unit.shape[-1]
-        zeros = jnp.zeros((h, padded, size), jnp.float32)
+        zeros = jnp.zeros((h, n_padded, size), jnp.float32)
         x, sums = zeros, [None] * n_folds
         for k, m, u, c in blocks():
             x, part = first(reservoirs, x, grid, u, c, jnp.int32(m))
@@ -228,7 +226,7 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
         stats = FoldStatistics(*(jnp.stack(f, axis=2) for f in zip(*sums)))   # (H, S, k, ...)
         readouts = fit(stats, grid)
         x = zeros
-        confusion = np.zeros((h, padded, n_folds, 2, task.n_classes, task.n_classes), np.int64)
+        confusion = np.zeros((h, n_padded, n_folds, 2, task.n_classes, task.n_classes), np.int64)
         for k, m, u, c in blocks():
             x, part = second(reservoirs, x, readouts, grid, u, c, jnp.int32(m), jnp.int32(k))
             confusion += np.asarray(part, np.int64)
