@@ -332,6 +332,22 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_baselines(args) -> int:
+    _host_devices()
+    from rcnav.analysis.baselines import BaselineConfig, run_baselines
+    from rcnav.reservoir.trained import Training
+
+    given = {f: getattr(args, f) for f in ("hidden", "learning_rates", "weight_decays", "max_epochs", "patience")
+             if getattr(args, f) is not None}
+    config = BaselineConfig(experiment=args.experiment, kinds=args.kinds, seeds=args.seeds,
+                            reservoirs=args.reservoirs, neurons=args.neurons, key=args.key, data=args.data,
+                            training=Training(**given))
+    rows = run_baselines(args.out, config, progress=not args.quiet, overwrite=args.overwrite)
+    print((Path(args.out) / "baselines.md").read_text())
+    print(f"wrote {args.out}/baselines.csv and baselines.md ({len(rows)} models)")
+    return 0
+
+
 def cmd_render(args) -> int:
     from rcnav.analysis.render import RenderConfig, render, render_many
 
@@ -525,6 +541,29 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--overwrite", action="store_true", default=False, help="start the sweep in --out anew")
     sw.add_argument("--quiet", action="store_true")
     sw.set_defaults(run=cmd_sweep)
+
+    bl = sub.add_parser("baselines", help="trained GRU, LSTM and MLP beside the reservoir on the same folds and "
+                                          "inputs (test error, training and inference time; resumable)")
+    bl.add_argument("--experiment", type=_positive_int, default=3, help="the paper's experiment 1-5 (default 3)")
+    bl.add_argument("--data", help="a store of the experiment's world (default: its trajectory 0 at the paper's "
+                                   "length, generated under DIR/data)")
+    bl.add_argument("--kinds", type=lambda t: tuple(t.split(",")), default=("gru", "lstm", "mlp"),
+                    help="comma-separated networks among gru, lstm, mlp (default all three)")
+    bl.add_argument("--seeds", type=_positive_int, default=3, help="initialisations of each network (default 3)")
+    bl.add_argument("--reservoirs", type=_positive_int, default=30, help="reservoirs beside them (default 30)")
+    bl.add_argument("--neurons", type=_positive_int, default=400, help="reservoir size (default 400)")
+    bl.add_argument("--hidden", type=_ints, help="hidden sizes tried (default 32,64,128,256)")
+    bl.add_argument("--learning-rates", dest="learning_rates", type=_floats,
+                    help="AdamW learning rates tried (default 0.001,0.003,0.01,0.03)")
+    bl.add_argument("--weight-decays", dest="weight_decays", type=_floats,
+                    help="AdamW weight decays tried (default 0,0.001)")
+    bl.add_argument("--max-epochs", dest="max_epochs", type=_positive_int, help="default 400")
+    bl.add_argument("--patience", type=_positive_int, help="epochs without a better validation error (default 40)")
+    bl.add_argument("--key", type=int, default=0, help="reservoirs and initialisations from PRNGKey(key)")
+    bl.add_argument("--out", required=True, help="output folder (a run there is continued)")
+    bl.add_argument("--overwrite", action="store_true", default=False, help="start the run in --out anew")
+    bl.add_argument("--quiet", action="store_true")
+    bl.set_defaults(run=cmd_baselines)
 
     v = sub.add_parser("render", help="off-screen MP4 of recorded trajectories (OSMesa)")
     v.add_argument("--data", nargs="+", required=True, help="one or more stores")
