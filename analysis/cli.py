@@ -294,7 +294,7 @@ def cmd_reproduce(args) -> int:
     if args.trajectories < 1:
         raise UserError(f"--trajectories {args.trajectories}: must be >= 1")
     tables = reproduce(args.out, QUICK_SCALE if args.quick else PAPER_SCALE, trajectories=args.trajectories,
-                       seeds=args.seeds, progress=not args.quiet, videos=args.videos)
+                       seeds=args.seeds, progress=not args.quiet, videos=args.videos, claims=args.claims)
     print(Path(args.out, "table1.md").read_text())
     print(Path(args.out, "timings.md").read_text())
     missed = [name for name, ok, _ in tables["targets"] if not ok]
@@ -507,6 +507,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--seeds", type=_positive_int, help="reservoirs per experiment (default 30; quick 5)")
     r.add_argument("--videos", action="store_true",
                    help="also a short top-view video per experiment and one of a kidnapping (videos/)")
+    r.add_argument("--claims", action="store_true",
+                   help="also test the paper's claims without figures: a sweep over spectral radius x resampling "
+                        "factor and trained GRU / LSTM / MLP baselines per experiment (under DIR/claims; a GPU "
+                        "job: hours on a 2-core CPU)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(run=cmd_reproduce)
 

@@ -251,8 +251,10 @@ def timings_markdown(timings) -> str:
 
 
 def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, figures,
-              videos: dict | None = None, ablation_warnings: list[str] = (), timings=()) -> dict:
+              videos: dict | None = None, ablation_warnings: list[str] = (), timings=(), claims=None) -> dict:
     from rcnav.sim.generate import versions
+
+    from .claims import claims_markdown, verdicts
 
     rows = table1_rows(results)
     (out / "table1.md").write_text(table1_markdown(rows, trajectories, seeds))
@@ -290,6 +292,7 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
               + (f" (quartiles {np.percentile(rec, 25):g} and {np.percentile(rec, 75):g})" if len(rec) else "")
               + f"; {kidnap['never']} never recovered before the next kidnapping.", "",
               "## Distance-only ablation", "", ablation_markdown(ablation),
+              "## The paper's claims, tested", "", claims_markdown(claims, ablation),
               "## Time per stage", "", timings_markdown(timings),
               "## Warnings", ""] + ([f"- exp. {r.experiment.id}: {w}" for r in results for w in r.warnings]
                                     + [f"- distance-only ablation: {w}" for w in ablation_warnings]
@@ -303,4 +306,6 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
     return {"table1": rows, "ablation": ablation, "targets": [list(c) for c in checks],
             "timings": [[stage, seconds] for stage, seconds in timings],
             "kidnap": {k: v for k, v in kidnap.items() if k not in ("example", "recovery")},
-            "kidnap_recovery": [int(v) for v in rec]}
+            "kidnap_recovery": [int(v) for v in rec],
+            "claims": None if not claims else {str(k): {"verdicts": verdicts(v["sweep"]), "baselines": v["baselines"]}
+                                               for k, v in claims.items()}}

@@ -414,6 +414,7 @@ class Reproduction:
     trajectories: int
     seeds: int
     timings: list = dataclasses.field(default_factory=list)   # (stage, seconds), in the order run
+    claims: dict | None = None    # ``claims.run_claims``: sweeps and trained baselines per experiment
 
     def table1(self) -> list[dict]:
         """One row per experiment: both readouts' errors beside the paper's figures."""
@@ -423,9 +424,12 @@ class Reproduction:
 
 
 def run_reproduction(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1,
-                     seeds: int | None = None, progress: bool = True, key: int = 0) -> Reproduction:
+                     seeds: int | None = None, progress: bool = True, key: int = 0,
+                     claims: bool = False) -> Reproduction:
     """Generates the datasets into ``out/data`` (complete ones are kept), trains and tests every
-    experiment, the ablation and the kidnapping; writes nothing else."""
+    experiment, the ablation and the kidnapping, and with ``claims`` the sweeps and trained
+    baselines that test the paper's claims (``claims.run_claims``, under ``out/claims``); writes
+    nothing else."""
     from rcnav import reservoir as R
 
     arch = R.Architecture(n_neurons=scale.neurons)
@@ -448,7 +452,14 @@ def run_reproduction(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: 
     clock = time.perf_counter()
     kidnap = run_kidnapping(out, scale, seeds, arch, key)
     timings.append(("kidnapping test", time.perf_counter() - clock))
-    return Reproduction(results, ablation, ablation_warnings, kidnap, scale, trajectories, seeds, timings)
+    tested = None
+    if claims:
+        from .claims import run_claims
+
+        clock = time.perf_counter()
+        tested = run_claims(out, seeds, neurons=scale.neurons, progress=progress)
+        timings.append(("the paper's claims (sweeps and trained baselines)", time.perf_counter() - clock))
+    return Reproduction(results, ablation, ablation_warnings, kidnap, scale, trajectories, seeds, timings, tested)
 
 
 def write_reproduction(out: str | Path, run: Reproduction, videos: bool = False, progress: bool = True) -> dict:
@@ -468,13 +479,13 @@ def write_reproduction(out: str | Path, run: Reproduction, videos: bool = False,
         clips = write_videos(out, run.scale, run.results, run.kidnap, progress)
         timings.append((f"videos ({len(clips)}, in parallel)", time.perf_counter() - clock))
     tables = report.write_all(out, run.results, run.ablation, run.kidnap, run.scale, run.trajectories, run.seeds,
-                              paths, clips, run.ablation_warnings, timings)
+                              paths, clips, run.ablation_warnings, timings, run.claims)
     (out / "results.json").write_text(json.dumps(tables, indent=1))
     return tables
 
 
 def reproduce(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: int = 1, seeds: int | None = None,
-              progress: bool = True, key: int = 0, videos: bool = False) -> dict:
+              progress: bool = True, key: int = 0, videos: bool = False, claims: bool = False) -> dict:
     """Runs everything and writes tables, figures and the report into ``out``."""
-    run = run_reproduction(out, scale, trajectories, seeds, progress, key)
+    run = run_reproduction(out, scale, trajectories, seeds, progress, key, claims)
     return write_reproduction(out, run, videos, progress)
