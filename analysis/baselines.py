@@ -62,16 +62,18 @@ class BaselineConfig:
         for k in self.kinds:
             if k not in KINDS:
                 raise BaselineError(f"kinds: {k!r}: must be among {', '.join(KINDS)}")
+        if len(set(self.kinds)) != len(self.kinds):
+            raise BaselineError(f"kinds = {self.kinds!r}: names a network twice")
         for field in ("seeds", "reservoirs", "neurons"):
             value = getattr(self, field)
             if not isinstance(value, (int, np.integer)) or value < 1:
                 raise BaselineError(f"{field} = {value!r}: must be an integer >= 1")
+        if self.training is not None and not isinstance(self.training, Training):
+            raise BaselineError(f"training = {self.training!r}: must be a reservoir.trained.Training")
         try:
             self.train_config.validate()
         except ReservoirConfigError as exc:
             raise BaselineError(str(exc)) from None
-        if self.training is not None and not isinstance(self.training, Training):
-            raise BaselineError(f"training = {self.training!r}: must be a reservoir.trained.Training")
         return self
 
     @property
@@ -270,7 +272,8 @@ def table(rows: list[dict], config: BaselineConfig, store: Path | None = None) -
              f"weight decay {', '.join(f'{v:g}' for v in t.weight_decays)}) chosen on the last "
              f"{100 * t.validation:g} % of each outer training set, early stopping on it (patience {t.patience}, "
              f"at most {t.max_epochs} epochs), the choice refitted on the whole training set. Times on this "
-             "machine, compilation included in training; inference: one trained model's forward pass over the "
+             "machine, compilation included in training (the ESN's: its whole training, the paper's radius and "
+             "radius 0 with both readouts, per reservoir); inference: one trained model's forward pass over the "
              "trajectory, compiled.", "",
              "| model | test error | train error | training s per seed | inference us per sample | choice |",
              "|---|---:|---:|---:|---:|---|"]

@@ -29,14 +29,13 @@ PAPER_RADIUS, PAPER_FACTOR = 0.95, 100
 
 def run_claims(out: str | Path, seeds: int, baseline_seeds: int = 3, experiments=None, radii=RADII,
                factors=FACTORS, training=None, sweep_data: dict | None = None, baseline_data: dict | None = None,
-               neurons: int = 400, progress: bool = True) -> dict:
+               neurons: int = 400, key: int = 0, progress: bool = True) -> dict:
     """The sweeps and baselines of every experiment (``experiments``: ids, default all) into
     ``out/claims/expN/{sweep,baselines}`` (each resumable); returns ``{id: {"sweep": rows,
     "baselines": rows}}``. ``sweep_data`` / ``baseline_data``: stores by experiment id (default:
     the sweep generates trajectory 0 with full-rate readings; the baselines use the reproduction's
-    trajectory 0 under ``out/data`` when it is there)."""
-    from .baselines import BaselineConfig, run_baselines
-    from .reproduce import dataset_path
+    trajectory 0 at the paper's length under ``out/data``, generated there if missing)."""
+    from .baselines import BaselineConfig, dataset, run_baselines
     from .sweep import SweepConfig, sweep
 
     out = Path(out)
@@ -47,12 +46,12 @@ def run_claims(out: str | Path, seeds: int, baseline_seeds: int = 3, experiments
         where = out / "claims" / f"exp{e.id}"
         rows = sweep(where / "sweep", SweepConfig(
             experiment=e.id, spectral_radius=tuple(radii), input_scaling=(1.0,), leak_rate=(1.0,),
-            neurons=(neurons,), resample=tuple(factors), seeds=seeds,
+            neurons=(neurons,), resample=tuple(factors), seeds=seeds, key=key,
             data=None if sweep_data is None else str(sweep_data[e.id])), progress=progress)
-        store = (baseline_data or {}).get(e.id) or dataset_path(out, e.world, e.steps, 0)
+        store = (baseline_data or {}).get(e.id) or dataset(out, BaselineConfig(experiment=e.id), progress)
         base = run_baselines(where / "baselines", BaselineConfig(
-            experiment=e.id, seeds=baseline_seeds, reservoirs=seeds, neurons=neurons, training=training,
-            data=str(store) if Path(store).exists() else None), progress=progress)
+            experiment=e.id, seeds=baseline_seeds, reservoirs=seeds, neurons=neurons, key=key, training=training,
+            data=str(store)), progress=progress)
         found[e.id] = {"sweep": rows, "baselines": base}
     return found
 
@@ -78,7 +77,7 @@ def verdicts(sweep_rows: list[dict]) -> list[dict]:
             gap = at[0][column] - best[column]
             out.append({"claim": claim, "readout": readout, "paper_value_error": at[0][column],
                         "best_value": best[axis], "best_error": best[column], "gap": gap,
-                        "confirmed": gap <= NEAR, "values": len(line)})
+                        "confirmed": gap <= NEAR + 1e-9, "values": len(line)})   # 1.0 point exactly: near
     return out
 
 

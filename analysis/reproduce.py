@@ -457,7 +457,7 @@ def run_reproduction(out: str | Path, scale: Scale = PAPER_SCALE, trajectories: 
         from .claims import run_claims
 
         clock = time.perf_counter()
-        tested = run_claims(out, seeds, neurons=scale.neurons, progress=progress)
+        tested = run_claims(out, seeds, neurons=scale.neurons, key=key, progress=progress)
         timings.append(("the paper's claims (sweeps and trained baselines)", time.perf_counter() - clock))
     return Reproduction(results, ablation, ablation_warnings, kidnap, scale, trajectories, seeds, timings, tested)
 

@@ -19,7 +19,7 @@ names=(
   mujoco mujoco-core mujoco-mjx glfw pyopengl absl-py etils trimesh fsspec zipp
   zarr numcodecs donfig msgspec pyyaml google-crc32c crc32c typing-extensions packaging
   dm-control dm-env dm-tree attrs wrapt labmaze lxml protobuf pyparsing tqdm
-  requests urllib3 idna charset-normalizer certifi optax chex toolz
+  requests urllib3 idna charset-normalizer certifi optax
 )
 pkgs=()
 for name in "${names[@]}"; do

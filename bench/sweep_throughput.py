@@ -13,6 +13,9 @@ samples, 35 inputs, 64 locations; generated under ~/.cache/rcnav-bench on first 
   fits from one harvest) and ``nested_cross_validate`` (what ``rcnav sweep`` runs: the readout
   chosen on inner folds as well).
 
+The error column is for orientation only: the readouts differ (reservoirpy: ridge 1e-6 on +-1
+targets, its own input bias; rcnav: fisher targets, and the nested selection's choice).
+
     python bench/sweep_throughput.py [--seeds 30] [--reservoirpy-seeds 2] [--out FILE]
 """
 

@@ -203,7 +203,8 @@ def _run(models, x, y, restart, *, fn, kind, shape, training, vectorize):
 
 def model_keys(key: jax.Array, n_seeds: int, n_folds: int, n_candidates: int) -> jax.Array:
     """(S, k, G) initialisation keys: seed s, outer fold k, candidate g from
-    ``fold_in(fold_in(fold_in(key, s), k), g)``, so adding seeds or candidates keeps the others'."""
+    ``fold_in(fold_in(fold_in(key, s), k), g)``, so adding seeds (or a hidden size, last) keeps the
+    others' initialisations."""
     def one(s, k, g):
         return jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(key, s), k), g)
     s, k, g = np.meshgrid(np.arange(n_seeds), np.arange(n_folds), np.arange(n_candidates), indexing="ij")

@@ -104,7 +104,7 @@ def test_fold_masks_keep_test_samples_out():
     assert not (train | test)[:, y < 0].any()                                # unknown labels nowhere
     for k in range(3):        # the validation split: the last 20 % of the training samples in time
         idx = np.flatnonzero(train[k])
-        assert val[k, idx[-round(0.2 * len(idx)):]].all()
+        assert val[k, idx[-round(0.2 * len(idx)):]].all() and val[k].sum() == round(0.2 * len(idx))
     # standardisation statistics from the training samples only
     np.testing.assert_allclose(m.mean[0], u[train[0]].mean(axis=0), rtol=1e-5)
 
