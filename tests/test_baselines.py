@@ -51,7 +51,8 @@ def numpy_hidden(params, kind, u, restart):
     return np.array(out)
 
 
-@pytest.mark.parametrize("kind", ["gru", "lstm", "mlp"])
+@pytest.mark.parametrize("kind", ["gru", pytest.param("lstm", marks=pytest.mark.slow),
+                                  pytest.param("mlp", marks=pytest.mark.slow)])   # the fast subset: GRU
 def test_cells_equal_float64_numpy_loops_restart_and_are_causal(kind):
     rng = np.random.default_rng(1)
     u = rng.standard_normal((40, 5)).astype(np.float32)
