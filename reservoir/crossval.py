@@ -138,14 +138,20 @@ def as_grid(hyper: Hyperparameters) -> Hyperparameters:
 
 def check_inputs(reservoirs: Reservoir, inputs, classes, task: Task) -> tuple[np.ndarray, np.ndarray]:
     """(inputs float32 (T, n), classes int32 (T,)) after checking shapes, values and labels."""
+    inputs, classes = check_sequence(inputs, classes, task)
+    if inputs.shape[1] + 1 != reservoirs.w_in.shape[-1]:
+        raise ReservoirConfigError(f"inputs have {inputs.shape[1]} columns; the reservoirs were built "
+                                   f"for {reservoirs.w_in.shape[-1] - 1}")
+    return inputs, classes
+
+
+def check_sequence(inputs, classes, task: Task) -> tuple[np.ndarray, np.ndarray]:
+    """``check_inputs`` without a reservoir: shapes, finite inputs, labels in range."""
     inputs = np.asarray(inputs, np.float32)
     classes = np.asarray(classes)
     if inputs.ndim != 2 or classes.ndim != 1 or len(inputs) != len(classes):
         raise ReservoirConfigError(f"inputs of shape {inputs.shape} and labels of shape {classes.shape}: "
                                    "need (T, n_inputs) and (T,)")
-    if inputs.shape[1] + 1 != reservoirs.w_in.shape[-1]:
-        raise ReservoirConfigError(f"inputs have {inputs.shape[1]} columns; the reservoirs were built "
-                                   f"for {reservoirs.w_in.shape[-1] - 1}")
     if not np.all(np.isfinite(inputs)):
         bad = np.argwhere(~np.isfinite(inputs))[0]
         raise ReservoirConfigError(f"inputs[{bad[0]}, {bad[1]}] = {inputs[tuple(bad)]}: not finite")

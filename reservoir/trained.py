@@ -33,7 +33,7 @@ import optax
 from jax.sharding import PartitionSpec as P
 
 from .config import ReservoirConfigError
-from .crossval import _each, default_vectorize, fold_bounds, seed_mesh
+from .crossval import _each, check_sequence, default_vectorize, fold_bounds, seed_mesh
 from .readout import Task
 from .recurrent import KINDS, init_params, logits
 
@@ -231,17 +231,7 @@ def cross_validate_trained(key: jax.Array, kind: str, inputs: np.ndarray, classe
         raise ReservoirConfigError(f"seeds = {seeds!r}: must be an integer >= 1")
     training.validate()
     vectorize = default_vectorize() if vectorize is None else vectorize
-    inputs, classes = np.asarray(inputs, np.float32), np.asarray(classes)
-    if inputs.ndim != 2 or classes.ndim != 1 or len(inputs) != len(classes):
-        raise ReservoirConfigError(f"inputs of shape {inputs.shape} and labels of shape {classes.shape}: "
-                                   "need (T, n_inputs) and (T,)")
-    if not np.all(np.isfinite(inputs)):
-        bad = np.argwhere(~np.isfinite(inputs))[0]
-        raise ReservoirConfigError(f"inputs[{bad[0]}, {bad[1]}] = {inputs[tuple(bad)]}: not finite")
-    if len(classes) and (classes.min() < -1 or classes.max() >= task.n_classes):
-        value = classes.min() if classes.min() < -1 else classes.max()
-        raise ReservoirConfigError(f"label {int(value)}: out of range [-1, {task.n_classes - 1}] "
-                                   f"for {task.n_classes} classes")
+    inputs, classes = check_sequence(inputs, classes, task)
     n, n_inputs = inputs.shape
     masks = fold_masks(inputs, classes, n_folds, training.validation)
     candidates = training.candidates()
