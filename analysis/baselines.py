@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
-import os
 import statistics
 import time
 from pathlib import Path
@@ -203,14 +201,9 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def write_rows(path: Path, rows: list[dict]) -> None:
-    """All rows, atomically (a kill leaves the previous file whole)."""
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        for row in rows:
-            w.writerow({k: row[k] for k in COLUMNS})
-    os.replace(tmp, path)
+    """All rows in the order run, atomically (``resumable.write_rows``)."""
+    from .resumable import write_rows as write
+    write(path, rows, COLUMNS)
 
 
 def run_baselines(out: str | Path, config: BaselineConfig, progress: bool = True, overwrite: bool = False,
@@ -219,23 +212,13 @@ def run_baselines(out: str | Path, config: BaselineConfig, progress: bool = True
     first). ``on_model`` is called with each finished model's name (after its row is written)."""
     from tqdm import tqdm
 
+    from .resumable import claim_folder
+
     config = config.validate()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    meta, path = out / "baselines.json", out / "baselines.csv"
-    if overwrite:
-        for old in (path, out / "baselines.md"):
-            old.unlink(missing_ok=True)
-    elif path.exists() and not meta.exists():
-        raise BaselineError(f"--out {str(out)!r}: holds a baselines.csv without its baselines.json; "
-                            "pass --overwrite to start anew")
-    identity = json.loads(json.dumps(config.identity()))
-    if meta.exists() and not overwrite and json.loads(meta.read_text()) != identity:
-        before = json.loads(meta.read_text())
-        diff = ", ".join(f"{k} {before.get(k)!r} -> {v!r}" for k, v in identity.items() if before.get(k) != v)
-        raise BaselineError(f"--out {str(out)!r}: holds baselines of another configuration ({diff}); "
-                            "pass --overwrite to start anew")
-    meta.write_text(json.dumps(identity))
+    path = out / "baselines.csv"
+    claim_folder(out, "baselines", config.identity(), [path, out / "baselines.md"], overwrite, BaselineError,
+                 "baselines")
     store = dataset(out, config, progress)
     rows = read_rows(path)
     done = {r["model"] for r in rows}

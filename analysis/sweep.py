@@ -24,8 +24,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import itertools
-import json
-import os
 import time
 from pathlib import Path
 from typing import Callable
@@ -174,14 +172,9 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def write_rows(path: Path, rows: list[dict]) -> None:
-    """All rows, atomically (a kill leaves the previous file whole)."""
-    tmp = path.with_suffix(".csv.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        for row in sorted(rows, key=_key):
-            w.writerow({k: row[k] for k in COLUMNS})
-    os.replace(tmp, path)
+    """All rows in axis order, atomically (``resumable.write_rows``)."""
+    from .resumable import write_rows as write
+    write(path, sorted(rows, key=_key), COLUMNS)
 
 
 def run_batch(store: Path, config: SweepConfig, neurons: int, factor: int) -> list[dict]:
@@ -218,24 +211,12 @@ def sweep(out: str | Path, config: SweepConfig, progress: bool = True, overwrite
     ``on_batch`` is called with each finished batch's index (after its rows are written)."""
     from tqdm import tqdm
 
+    from .resumable import claim_folder
+
     config = config.validate()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    meta = out / "sweep.json"
-    if overwrite:
-        for old in [out / "sweep.csv", out / "sweep.md", *out.glob("sweep_*.png")]:
-            old.unlink(missing_ok=True)
-    elif (out / "sweep.csv").exists() and not meta.exists():
-        raise SweepError(f"--out {str(out)!r}: holds a sweep.csv without its sweep.json (what its rows were "
-                         "computed from); pass --overwrite to start it anew")
-    if meta.exists() and not overwrite:
-        before = json.loads(meta.read_text())
-        if before != config.identity():
-            diff = ", ".join(f"{k} {before.get(k)!r} -> {v!r}" for k, v in config.identity().items()
-                             if before.get(k) != v)
-            raise SweepError(f"--out {str(out)!r}: holds a sweep of another configuration ({diff}); "
-                             "pass --overwrite to start it anew")
-    meta.write_text(json.dumps(config.identity()))
+    claim_folder(out, "sweep", config.identity(), [out / "sweep.csv", out / "sweep.md", *out.glob("sweep_*.png")],
+                 overwrite, SweepError, "a sweep")
     store = dataset(out, config, progress)
     rows = read_rows(out / "sweep.csv")
     have = {_key(r) for r in rows}
