@@ -66,7 +66,10 @@ def caption_band(lines: list[str], width: int) -> np.ndarray:
     return band
 
 
-CLASS_BGR = {0: (150, 150, 150), 1: (217, 89, 50), 2: (51, 64, 217), 3: (26, 217, 242)}   # nothing, wall, obstacle, target
+# the rays' colours by the class they hit: nothing, wall, obstacle, target
+CLASS_RGBA = {c: np.array([*rgb, 255], np.float32) / 255 for c, rgb in
+              {0: (150, 150, 150), 1: (50, 89, 217), 2: (217, 64, 51), 3: (242, 217, 26)}.items()}
+_ZEROS, _IDENTITY = np.zeros(3), np.eye(3).ravel()        # mjv_initGeom's size, pos, mat of a line
 
 
 class Replay:
@@ -100,17 +103,25 @@ class Replay:
         self.model = self.world.model
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, config.width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, config.height)
+        # box faces as one quad each, not 4 x 4: the world's lights are directional, so the
+        # subdivision lights nothing differently (a few edge pixels in 10^5 differ), and the
+        # walls' vertices are a fifth of the follow view's cost (the replay's model only)
+        self.model.vis.quality.numquads = 1
         self.mj = mujoco.MjData(self.model)
         self.rays = RayCaster(self.world)
         self.ray_params = host_params(self.world.params)       # for step.ray_frame, as the C backend
         self.view = OffscreenView(self.model, config.width, config.height - CAPTION_BAND)
-        # everything (the follow view), the static part (the top view's background, rendered
-        # once) and the moving part (the top view's per-frame layer)
-        self.option = _option(C, (C.GROUP_FLOOR, C.GROUP_WALL, C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT),
-                              markers=True)
+        # everything; the follow view's two parts (everything but the floor, then the floor,
+        # added last: `_draw`); the static part (the top view's background, rendered once) and
+        # the moving part (the top view's per-frame layer)
+        above_floor = (C.GROUP_WALL, C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT)
+        self.option = _option(C, (C.GROUP_FLOOR, *above_floor), markers=True)
+        self.follow_option = _option(C, above_floor, markers=True)
+        self.floor_option = _option(C, (C.GROUP_FLOOR,), markers=False)
+        self.perturb = mujoco.MjvPerturb()
         self.static_option = _option(C, (C.GROUP_FLOOR, C.GROUP_WALL), markers=True)
         self.moving_option = _option(C, (C.GROUP_OBSTACLE, C.GROUP_TARGET, C.GROUP_ROBOT), markers=False)
-        self.background = None
+        self.background = self._composite = None
         self.C = C
         self.points = np.asarray(self.spec.location_points, np.float64).reshape(-1, 2)
         self.predicted = self.outputs = None
@@ -178,10 +189,8 @@ class Replay:
         if scn.ngeom >= scn.maxgeom:
             return
         g = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(),
-                            np.asarray(rgba, np.float32))
-        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, np.asarray(a, np.float64),
-                             np.asarray(b, np.float64))
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZEROS, _ZEROS, _IDENTITY, rgba)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
         scn.ngeom += 1
 
     def _add_marker(self, xy, rgba, size=0.06):
@@ -232,27 +241,39 @@ class Replay:
         return self.background
 
     def render_view(self, view: str, frame: tuple[int, int, int]) -> np.ndarray:
-        """One view of one frame. The top view is the static background with the moving layer
-        (robot, obstacles, targets, rays, predicted location) rendered over it where that layer
-        is nearer the camera (MuJoCo's depth buffer): the same pixels as rendering everything,
-        at the cost of the few moving geoms only."""
-        import cv2
-        row, step, sample = frame
-        lines = self.caption(frame)
-        pose = self._set_state(row)
-        from rcnav.sim.step import ray_frame
+        """One view of one frame, below its caption band (RGB, height x width x 3)."""
+        out = np.empty((self.config.height, self.config.width, 3), np.uint8)
+        out[:CAPTION_BAND] = caption_band(self.caption(frame), self.config.width)
+        self._draw(view, frame, self._sense(frame[0]), out[CAPTION_BAND:])
+        return out
 
+    def _sense(self, row: int):
+        """The pose of a row (set into the MuJoCo state) and its rays cast again: origin,
+        directions, length drawn and class hit (0: nothing within range)."""
+        from rcnav.sim.step import ray_frame
+        pose = self._set_state(row)
         origin, directions = ray_frame(np, self.ray_params, pose)
         dist, geom = self.rays.cast(self.mj, origin, directions)
+        reach = np.where(geom >= 0, dist, self.spec.robot.radius + self.spec.sensors.range)
+        classes = np.where(geom >= 0, self.world.ids.geom_class[np.maximum(geom, 0)], 0)
+        return pose, origin, directions, reach, classes
+
+    def _draw(self, view: str, frame: tuple[int, int, int], sensed, out: np.ndarray) -> None:
+        """Draws one view of one frame into ``out`` (the view's pixels of the video frame). The
+        top view is the static background with the moving layer (robot, obstacles, targets,
+        rays, predicted location) rendered over it where that layer is nearer the camera
+        (MuJoCo's depth buffer): the same pixels as rendering everything, at the cost of the
+        few moving geoms only."""
+        import cv2
+        import mujoco
+        _, _, sample = frame
+        pose, origin, directions, reach, classes = sensed
         if view == "top":
             background, background_depth = self._top_background(pose)
         self.view.update_scene(self.mj, self._camera(view, pose),
-                               self.moving_option if view == "top" else self.option)
-        reach = np.where(geom >= 0, dist, self.spec.robot.radius + self.spec.sensors.range)
-        classes = np.where(geom >= 0, self.world.ids.geom_class[np.maximum(geom, 0)], 0)
+                               self.moving_option if view == "top" else self.follow_option)
         for direction, d, c in zip(directions, reach, classes) if self.config.rays else ():
-            b, g_, r_ = CLASS_BGR.get(int(c), (150, 150, 150))
-            self._add_line(origin, origin + d * direction, (r_ / 255, g_ / 255, b / 255, 1.0))
+            self._add_line(origin, origin + d * direction, CLASS_RGBA.get(int(c), CLASS_RGBA[0]))
         if self.predicted is not None and sample < len(self.predicted) and self.task == "location" and len(self.points):
             p = int(self.predicted[sample])
             right = p == int(self.truth[sample])
@@ -260,13 +281,21 @@ class Replay:
         if view == "top":
             rgb, depth = self.view.render(depth=True)
             nearer = (depth > background_depth).view(np.uint8)        # larger depth is nearer
-            frame = background.copy()
-            cv2.copyTo(np.ascontiguousarray(rgb), nearer, frame)
+            if self._composite is None:
+                self._composite = np.empty_like(background)
+            image = self._composite
+            image[:] = background
+            cv2.copyTo(rgb, nearer, image)
         else:
-            frame = self.view.render().copy()
+            # the floor last: the depth test then skips its pixels behind walls, robot and
+            # rays (the same image; a third less rasterisation, the textured floor being most
+            # of the follow view's pixels and the dearest to shade)
+            mujoco.mjv_addGeoms(self.model, self.mj, self.floor_option, self.perturb, mujoco.mjtCatBit.mjCAT_ALL,
+                                self.view.scene)
+            image = self.view.render()
         if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
-            self._event_bars(frame, self.outputs[sample])
-        return np.concatenate([caption_band(lines, self.config.width), frame], axis=0)
+            self._event_bars(image, self.outputs[sample])
+        out[:] = image
 
     def caption(self, frame: tuple[int, int, int]) -> list[str]:
         """The caption lines of one frame (row, step, sample)."""
@@ -294,12 +323,21 @@ class Replay:
             cv2.putText(frame, f"E{k + 1}", (x0, h - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1)
         cv2.line(frame, (6, h - 20), (10 + 28 * len(outputs), h - 20), (0, 0, 0), 1)
 
-    def frame(self, k: int) -> np.ndarray:
-        """Frame ``k`` of the video (RGB, height x width x 3)."""
+    def frame(self, k: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Frame ``k`` of the video (RGB, height x width x 3): each view under its caption band,
+        the pose set and the rays cast once for both; drawn into ``out`` when given (a buffer
+        reused from frame to frame)."""
         f = self.frames[k]
-        if self.config.view == "both":
-            return np.concatenate([self.render_view("top", f), self.render_view("follow", f)], axis=1)
-        return self.render_view(self.config.view, f)
+        views = ("top", "follow") if self.config.view == "both" else (self.config.view,)
+        w = self.config.width
+        if out is None:
+            out = np.empty((self.config.height, w * len(views), 3), np.uint8)
+        band = caption_band(self.caption(f), w)
+        sensed = self._sense(f[0])
+        for i, view in enumerate(views):
+            out[:CAPTION_BAND, i * w:(i + 1) * w] = band
+            self._draw(view, f, sensed, out[CAPTION_BAND:, i * w:(i + 1) * w])
+        return out
 
     @property
     def size(self) -> tuple[int, int]:
@@ -325,6 +363,31 @@ def _has_group(store, group: str) -> bool:
     return (Path(store) / group).is_dir()
 
 
+class Yuv420:
+    """RGB frames of one size (height x width x 3, even sizes) as planar yuv420p (I420: height *
+    3 / 2 x width), BT.601 limited range as ffmpeg's rgb24 conversion, each chroma sample the
+    mean of its 2 x 2 pixels (OpenCV's I420 conversion alone takes the top-left pixel's, which
+    fringes the thin rays and the caption letters with colour). The buffers are reused: a
+    result holds until the next call."""
+
+    def __init__(self, height: int, width: int):
+        self.size = (width, height)
+        self.out = np.empty((height * 3 // 2, width), np.uint8)
+        self.chroma = np.empty_like(self.out)
+        self.half = np.empty((height // 2, width // 2, 3), np.uint8)
+        self.means = np.empty((height, width, 3), np.uint8)
+
+    def __call__(self, rgb: np.ndarray) -> np.ndarray:
+        import cv2
+        w, h = self.size
+        cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420, dst=self.out)
+        cv2.resize(rgb, (w // 2, h // 2), dst=self.half, interpolation=cv2.INTER_AREA)      # block means
+        cv2.resize(self.half, (w, h), dst=self.means, interpolation=cv2.INTER_NEAREST)      # spread over the block
+        cv2.cvtColor(self.means, cv2.COLOR_RGB2YUV_I420, dst=self.chroma)
+        self.out[h:] = self.chroma[h:]
+        return self.out
+
+
 def write_video(frames, path: Path, size: tuple[int, int], fps: int) -> str:
     """Writes RGB frames to ``path``: H.264 through imageio-ffmpeg, else OpenCV's mp4v."""
     try:
@@ -333,14 +396,17 @@ def write_video(frames, path: Path, size: tuple[int, int], fps: int) -> str:
         imageio_ffmpeg = None
     tmp = path.with_name(path.stem + ".partial" + path.suffix)
     if imageio_ffmpeg is not None:
-        # one encoder thread: the other core renders the next frames (measured faster on 2 cores)
-        writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps, codec="libx264", pix_fmt_in="rgb24",
+        # one encoder thread: the other core renders the next frames (measured faster on 2 cores);
+        # frames go in as yuv420p (a third of ffmpeg's own conversion's cost, half the bytes
+        # through the pipe)
+        writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps, codec="libx264", pix_fmt_in="yuv420p",
                                              pix_fmt_out="yuv420p", quality=None, bitrate=None,
                                              output_params=["-crf", "23", "-preset", "veryfast", "-threads", "1"],
                                              macro_block_size=2)
         writer.send(None)
+        yuv420 = Yuv420(size[1], size[0])
         for f in frames:
-            writer.send(f)
+            writer.send(yuv420(f))
         writer.close()
         codec = "h264"
     else:
@@ -363,8 +429,9 @@ def render(store: str | Path, out: str | Path, config: RenderConfig = RenderConf
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
-        frames = (replay.frame(k) for k in tqdm(range(len(replay.frames)), unit="frame",
-                                                disable=not progress, desc=Path(store).name))
+        buffer = np.empty((replay.size[1], replay.size[0], 3), np.uint8)      # each frame sent before the next
+        frames = (replay.frame(k, buffer) for k in tqdm(range(len(replay.frames)), unit="frame",
+                                                        disable=not progress, desc=Path(store).name))
         codec = write_video(frames, out, replay.size, config.fps)
     finally:
         replay.close()

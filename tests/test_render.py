@@ -120,6 +120,44 @@ def test_top_view_composite_equals_a_full_render(stores):
         replay.close()
 
 
+def test_follow_view_with_the_floor_last_equals_a_full_render(stores):
+    """The follow view adds the floor after everything else (the depth test then skips its
+    hidden pixels): the pixels must be those of rendering the whole scene in model order."""
+    from rcnav.analysis.render import CAPTION_BAND, RenderConfig, Replay
+
+    replay = Replay(stores / "maze64_seed0.zarr", RenderConfig(view="follow", rays=False))
+    try:
+        for k in (0, 200, 399):
+            fast = replay.frame(k)[CAPTION_BAND:].astype(int)
+            pose = replay._set_state(replay.frames[k][0])
+            replay.view.update_scene(replay.mj, replay._camera("follow", pose), replay.option)
+            full = replay.view.render().astype(int)
+            assert full.std() > 20                                    # a real view
+            differs = np.abs(fast - full).max(axis=-1) > 40
+            assert differs.mean() < 1e-4, (k, differs.mean(), np.argwhere(differs)[:10])
+    finally:
+        replay.close()
+
+
+def test_yuv420_is_bt601_limited_range_with_averaged_chroma():
+    """The encoder's input against a float64 NumPy conversion: Y per pixel, Cb and Cr of each
+    2 x 2 block's mean colour (within one level: the block mean is rounded to 8 bits first)."""
+    from rcnav.analysis.render import Yuv420
+
+    rgb = np.random.default_rng(0).integers(0, 256, (48, 64, 3), np.uint8)
+    rgb[:16] = (200, 30, 30)                                          # flat regions too
+    out = Yuv420(48, 64)(rgb).astype(float)
+    assert out.shape == (72, 64)
+    r, g, b = np.moveaxis(rgb.astype(float), -1, 0)
+    y = 16 + (65.481 * r + 128.553 * g + 24.966 * b) / 255
+    assert np.abs(out[:48] - y).max() <= 1
+    r, g, b = np.moveaxis(rgb.astype(float).reshape(24, 2, 32, 2, 3).mean(axis=(1, 3)), -1, 0)
+    cb = 128 + (-37.797 * r - 74.203 * g + 112.0 * b) / 255
+    cr = 128 + (112.0 * r - 93.786 * g - 18.214 * b) / 255
+    assert np.abs(out[48:60].reshape(24, 32) - cb).max() <= 1
+    assert np.abs(out[60:].reshape(24, 32) - cr).max() <= 1
+
+
 @pytest.mark.parametrize("view", ["top", "follow", "both"])
 def test_captions_are_drawn_once_in_a_band_above_the_world(stores, view):
     """Every caption of every view: the band of a rendered frame equals its caption drawn once
