@@ -14,9 +14,8 @@ import functools
 import math
 
 import numpy as np
-from scipy import ndimage
-
 from rcnav.kinds import Start
+from rcnav.mjcf.reach import reach
 from rcnav.mjcf.spec import WALL, WorldSpec
 
 START_STREAM = 0x53544152       # "STAR": the start's own random stream, apart from the noise's
@@ -27,27 +26,25 @@ def start_candidates(spec: WorldSpec) -> np.ndarray:
     """(n, 2) the points a random start may draw: the centres of the floor cells whose four
     neighbours are floor too (so the robot, no wider than a cell, touches no wall), that the
     floor connects with the world's start point (a walled-in room is never drawn), outside
-    every obstacle's clearance at its initial place and every target's capture radius."""
+    every obstacle's clearance at its initial place and every target's capture radius. Connected
+    means on the robot's reachable floor (``mjcf.reach``: its body counted, so a passage no wider
+    than the robot closes)."""
     free = np.array([[ch != WALL for ch in line] for line in spec.layout])
-    components, _ = ndimage.label(free)          # 4-connected cells: the passages a robot takes
-    home = components[_cell(spec, *spec.start_point)]
+    floor = reach(spec)
     open_cell = np.zeros_like(free)
     open_cell[1:-1, 1:-1] = (free[1:-1, 1:-1] & free[:-2, 1:-1] & free[2:, 1:-1] & free[1:-1, :-2]
                              & free[1:-1, 2:])
     out = []
-    for r, c in zip(*np.nonzero(open_cell & (components == home))):
+    for r, c in zip(*np.nonzero(open_cell)):
         x, y = spec.cell_centre(int(r), int(c))
+        if not floor.home[floor.subcell(x, y)]:
+            continue
         clear = all(_box_gap((x, y), o.p0, o.half_size) - spec.robot.radius >= o.clearance for o in spec.obstacles)
         if clear and all(math.dist((x, y), t) >= spec.targets.capture_radius for t in spec.target_points):
             out.append((x, y))
     points = np.array(out, np.float64).reshape(-1, 2)
     points.flags.writeable = False          # cached: shared by every call for this world
     return points
-
-
-def _cell(spec: WorldSpec, x: float, y: float) -> tuple[int, int]:
-    """(row, col) of the layout cell holding the point (row 0 is the top line of the layout)."""
-    return spec.shape[0] - 1 - int(y // spec.cell_size), int(x // spec.cell_size)
 
 
 def _box_gap(xy, centre, half) -> float:

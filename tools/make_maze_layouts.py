@@ -4,6 +4,8 @@ pasted into mjcf/worlds/*.toml, which are the source of truth from then on)."""
 import numpy as np
 
 from rcnav.mjcf.mazes import expand, perfect_maze
+from rcnav.mjcf.spec import RobotSpec
+from rcnav.sim.controller import ControllerParams
 
 MAZE64_SEED = 7
 
@@ -109,8 +111,8 @@ def room_centre(i, j, n_rows, cell=0.2):
 
 
 CORRIDOR = 0.6            # m, maze64's corridors and rooms
-ROBOT_DIAMETER = 0.2      # m
-SAFE_DISTANCE = 0.12      # m, sim.controller.ControllerParams.safe_distance
+ROBOT_DIAMETER = 2 * RobotSpec().radius                # m: 0.2
+SAFE_DISTANCE = ControllerParams().safe_distance        # m: 0.12, the controller's
 GAP = ROBOT_DIAMETER + 2 * SAFE_DISTANCE        # the free width beside a box: 0.44 m
 BOX_HALF = 0.07           # m: a 0.14 m box flush with one wall leaves 0.46 m >= GAP
 
