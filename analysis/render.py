@@ -240,13 +240,6 @@ class Replay:
             self.background = rgb, depth
         return self.background
 
-    def render_view(self, view: str, frame: tuple[int, int, int]) -> np.ndarray:
-        """One view of one frame, below its caption band (RGB, height x width x 3)."""
-        out = np.empty((self.config.height, self.config.width, 3), np.uint8)
-        out[:CAPTION_BAND] = caption_band(self.caption(frame), self.config.width)
-        self._draw(view, frame, self._sense(frame[0]), out[CAPTION_BAND:])
-        return out
-
     def _sense(self, row: int):
         """The pose of a row (set into the MuJoCo state) and its rays cast again: origin,
         directions, length drawn and class hit (0: nothing within range)."""
@@ -293,9 +286,9 @@ class Replay:
             mujoco.mjv_addGeoms(self.model, self.mj, self.floor_option, self.perturb, mujoco.mjtCatBit.mjCAT_ALL,
                                 self.view.scene)
             image = self.view.render()
-        if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
-            self._event_bars(image, self.outputs[sample])
         out[:] = image
+        if self.outputs is not None and self.task == "events" and sample < len(self.outputs):
+            self._event_bars(out, self.outputs[sample])
 
     def caption(self, frame: tuple[int, int, int]) -> list[str]:
         """The caption lines of one frame (row, step, sample)."""

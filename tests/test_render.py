@@ -139,6 +139,29 @@ def test_follow_view_with_the_floor_last_equals_a_full_render(stores):
         replay.close()
 
 
+@pytest.mark.parametrize("view", ["top", "follow", "both"])
+def test_event_outputs_are_drawn_as_bars_in_every_view(stores, tmp_path, view):
+    """An event detector's predictions: its outputs drawn as bars at the bottom of each view."""
+    from rcnav.analysis.render import CAPTION_BAND, RenderConfig, Replay
+
+    plain = Replay(stores / "maze64_seed0.zarr", RenderConfig(view=view))
+    samples = len(plain.data) // plain.factor
+    outputs = np.tile(np.array([[1.0, -0.5, 0.8, -1.0]], np.float32), (samples, 1))
+    np.savez(tmp_path / "predictions.npz", predicted=np.ones(samples, np.int64), outputs=outputs,
+             task="events", classes=np.zeros(samples, np.int64))
+    bars = Replay(stores / "maze64_seed0.zarr", RenderConfig(view=view), tmp_path)
+    try:
+        a, b = plain.frame(10).astype(int), bars.frame(10).astype(int)
+        h, w = plain.view.height, plain.config.width
+        for v in range(a.shape[1] // w):                  # each view's bottom strip, where the bars are
+            strip = (slice(CAPTION_BAND + h - 90, CAPTION_BAND + h), slice(v * w, v * w + 130))
+            assert (np.abs(a[strip] - b[strip]).max(axis=-1) > 40).mean() > 0.05
+        assert np.array_equal(a[CAPTION_BAND:CAPTION_BAND + 100], b[CAPTION_BAND:CAPTION_BAND + 100])
+    finally:
+        plain.close()
+        bars.close()
+
+
 def test_yuv420_is_bt601_limited_range_with_averaged_chroma():
     """The encoder's input against a float64 NumPy conversion: Y per pixel, Cb and Cr of each
     2 x 2 block's mean colour (within one level: the block mean is rounded to 8 bits first)."""
