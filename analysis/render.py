@@ -390,7 +390,7 @@ def write_video(frames, path: Path, size: tuple[int, int], fps: int) -> str:
     tmp = path.with_name(path.stem + ".partial" + path.suffix)
     if imageio_ffmpeg is not None:
         # one encoder thread: the other core renders the next frames (measured faster on 2 cores);
-        # frames go in as yuv420p (a third of ffmpeg's own conversion's cost, half the bytes
+        # frames go in as yuv420p (under half the cost of ffmpeg's own conversion, half the bytes
         # through the pipe)
         writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps, codec="libx264", pix_fmt_in="yuv420p",
                                              pix_fmt_out="yuv420p", quality=None, bitrate=None,
