@@ -44,43 +44,40 @@ def test_random_starts_lie_on_open_floor_clear_of_obstacles(worlds, name):
     np.testing.assert_allclose(start_pose(spec, 3), [x, y, np.radians(spec.robot.start_heading_deg)], atol=1e-6)
 
 
-def test_a_walled_in_room_is_never_a_start(worlds):
-    spec = worlds("maze64").spec
-    # wall in the bottom-right 3x3 room (its 5x5 ring of cells becomes walls but for the inside)
+def _walled_corner_room(spec):
+    """maze64's layout (a list of rows of cells) with its bottom-right 3x3 room walled in (its
+    5x5 ring of cells walls but for the inside), and the starts drawn inside that room."""
     layout = [list(line) for line in spec.layout]
     rows, cols = len(layout), len(layout[0])
     for r in range(rows - 5, rows):
         for c in range(cols - 5, cols):
             inside = rows - 4 <= r <= rows - 2 and cols - 4 <= c <= cols - 2
             layout[r][c] = "." if inside else WALL
-    walled = dataclasses.replace(spec, layout=tuple("".join(line) for line in layout))
 
-    def corner(s):
+    def corner(layout_rows):
+        s = dataclasses.replace(spec, layout=tuple("".join(line) for line in layout_rows))
         return [(x, y) for x, y in start_candidates(s) if x > (cols - 5) * spec.cell_size and y < 5 * spec.cell_size]
 
-    assert corner(spec) and corner(walled) == []
+    return layout, corner
+
+
+def test_a_walled_in_room_is_never_a_start(worlds):
+    spec = worlds("maze64").spec
+    walled, corner = _walled_corner_room(spec)
+    assert corner(spec.layout) and corner(walled) == []
 
 
 def test_a_room_behind_a_passage_narrower_than_the_robot_is_never_a_start(worlds):
     """The floor cells connect the room (a one-cell gap in its wall), but the robot's body does
     not pass (the gap is its own width: mjcf.reach closes it), so no start is drawn inside."""
     spec = worlds("maze64").spec
-    layout = [list(line) for line in spec.layout]
+    layout, corner = _walled_corner_room(spec)
     rows, cols = len(layout), len(layout[0])
-    for r in range(rows - 5, rows):
-        for c in range(cols - 5, cols):
-            inside = rows - 4 <= r <= rows - 2 and cols - 4 <= c <= cols - 2
-            layout[r][c] = "." if inside else WALL
     gap = next((rows - 5, c) for c in range(cols - 4, cols - 1) if layout[rows - 6][c] != WALL)
     layout[gap[0]][gap[1]] = "."                  # the room's floor now meets the maze's
-    narrow = dataclasses.replace(spec, layout=tuple("".join(line) for line in layout))
-    inside = [(x, y) for x, y in start_candidates(narrow)
-              if x > (cols - 5) * spec.cell_size and y < 5 * spec.cell_size]
-    assert inside == []
-    wide = [list(line) for line in narrow.layout]
-    wide[gap[0]][gap[1] - 1] = wide[gap[0]][gap[1] + 1] = "."      # three cells wide: the robot passes
-    wide = dataclasses.replace(spec, layout=tuple("".join(line) for line in wide))
-    assert [(x, y) for x, y in start_candidates(wide) if x > (cols - 5) * spec.cell_size and y < 5 * spec.cell_size]
+    assert corner(layout) == []
+    layout[gap[0]][gap[1] - 1] = layout[gap[0]][gap[1] + 1] = "."     # three cells wide: the robot passes
+    assert corner(layout)
 
 
 def test_a_random_start_is_where_the_rollout_begins_and_is_recorded(worlds, tmp_path):
