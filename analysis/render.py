@@ -69,7 +69,7 @@ def caption_band(lines: list[str], width: int) -> np.ndarray:
 # the rays' colours by the class they hit: nothing, wall, obstacle, target
 CLASS_RGBA = {c: np.array([*rgb, 255], np.float32) / 255 for c, rgb in
               {0: (150, 150, 150), 1: (50, 89, 217), 2: (217, 64, 51), 3: (242, 217, 26)}.items()}
-_ZEROS, _IDENTITY = np.zeros(3), np.eye(3).ravel()        # mjv_initGeom's size, pos, mat of a line
+_ZEROS, _IDENTITY = np.zeros(3), np.eye(3).ravel()        # mjv_initGeom's size, pos; mat of lines and markers
 
 
 class Replay:
@@ -200,7 +200,7 @@ class Replay:
             return
         g = scn.geoms[scn.ngeom]
         mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([size, size, 0.01]),
-                            np.array([xy[0], xy[1], 0.02]), np.eye(3).ravel(), np.asarray(rgba, np.float32))
+                            np.array([xy[0], xy[1], 0.02]), _IDENTITY, np.asarray(rgba, np.float32))
         scn.ngeom += 1
 
     def project(self, points: np.ndarray) -> np.ndarray:

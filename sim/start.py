@@ -14,6 +14,7 @@ import functools
 import math
 
 import numpy as np
+
 from rcnav.kinds import Start
 from rcnav.mjcf.reach import reach
 from rcnav.mjcf.spec import WALL, WorldSpec
