@@ -13,6 +13,8 @@ import os
 import sys
 import tomllib
 from pathlib import Path
+
+from rcnav.compile_cache import enable_compile_cache
 from rcnav.errors import RcnavError
 from rcnav.kinds import BackendChoice, Readout, Start, Task, View, values
 
@@ -651,6 +653,7 @@ def _one_line_warnings() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
+    enable_compile_cache()        # before JAX is imported; worker and child processes inherit it
     _one_line_warnings()
     from rcnav.analysis.render import RenderError, select_gl
 

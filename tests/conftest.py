@@ -2,7 +2,10 @@ import os
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "osmesa")   # read once, when MuJoCo is first imported
-os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.expanduser("~/.cache/rcnav-jax"))
+
+from rcnav.compile_cache import enable_compile_cache  # noqa: E402
+
+enable_compile_cache()   # as the command line does: every program compiled once per suite run
 
 import pytest  # noqa: E402
 
@@ -24,21 +27,36 @@ def worlds():
 
 
 # session fixtures that take a while to build: their tests form one xdist group, run in one
-# worker, which builds the fixture once (pyproject's --dist loadgroup). Grouping every module as
-# well (its module fixtures built once) measured slower: 1,310 s against 1,241 s cold on 2 cores.
+# worker, which builds the fixture once (pyproject's --dist loadgroup). So do the tests of each
+# module that share one of its module-scoped fixtures (built twice when two workers ran them:
+# 35-60 s of an MJX batch in test_faults, 32 s in test_determinism). Grouping every module
+# whole measured slower: 1,310 s against 1,241 s cold on 2 cores.
 SHARED = ("smoke_reproduction", "trajectory_stores")
+
+
+def _group(item) -> str | None:
+    names = getattr(item, "fixturenames", ())
+    for name in SHARED:
+        if name in names:
+            return name
+    module = item.nodeid.split("::")[0]
+    defs = getattr(getattr(item, "_fixtureinfo", None), "name2fixturedefs", {})
+    if any(d.scope == "module" and d.baseid == module for name in names for d in defs.get(name, ())):
+        return module
+    return None
 
 
 def pytest_collection_modifyitems(config, items):
     """The check of the mujoco / mujoco-mjx pair runs first: a broken pair fails in
-    seconds, before the long MJX tests. Tests of a SHARED fixture form one xdist group."""
+    seconds, before the long MJX tests. Tests of a SHARED fixture form one xdist group, and
+    so do the tests of a module that use its module-scoped fixtures."""
     items.sort(key=lambda item: item.module.__name__ != "test_mjx_pair")
     if not config.pluginmanager.hasplugin("xdist"):      # run with -p no:xdist
         return
     for item in items:
-        for name in SHARED:
-            if name in getattr(item, "fixturenames", ()):
-                item.add_marker(pytest.mark.xdist_group(name))
+        group = _group(item)
+        if group:
+            item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.fixture(scope="session")

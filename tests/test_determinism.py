@@ -1,5 +1,6 @@
 """Determinism audit: the same command twice gives byte-identical stores (C backend and MJX
-batch) and identical error tables; training split over several JAX devices (its own
+batch) and identical error tables (the second run's programs loaded from JAX's compilation
+cache, the first's compiled); training split over several JAX devices (its own
 subprocess) gives the error table of one device. Across backends the agreement within
 the stated tolerance is tests/test_mjx_equals_c.py's."""
 
@@ -32,8 +33,13 @@ def rcnav(*args, env=None):
 def test_same_command_same_bytes(tmp_path, backend):
     args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
             "--batch", "2", "--backend", backend, "--full-rate", "--quiet"]
-    rcnav(*args, "--out", str(tmp_path / "a"))
-    rcnav(*args, "--out", str(tmp_path / "b"))
+    # C: the first run compiles into an empty cache of its own, the second loads from it
+    # (MJX: the suite's cache, whose programs test_mjx_batch_split_over_devices... reuses)
+    env = {"JAX_COMPILATION_CACHE_DIR": str(tmp_path / "cache")} if backend == "c" else None
+    rcnav(*args, "--out", str(tmp_path / "a"), env=env)
+    if env:
+        assert any((tmp_path / "cache").iterdir())
+    rcnav(*args, "--out", str(tmp_path / "b"), env=env)
     a, b = digest(tmp_path / "a"), digest(tmp_path / "b")
     assert len(a) > 20 and a == b
 
@@ -50,10 +56,12 @@ TRAIN = ["train", "--task", "events", "--seeds", "4", "--neurons", "30", "--fold
 
 @pytest.fixture(scope="module")
 def one_device_training(store, tmp_path_factory):
+    """The same training twice: compiled into an empty cache of its own, then loaded from it."""
     out = tmp_path_factory.mktemp("train1")
     for name in ("a", "b"):
         rcnav(*TRAIN, "--data", str(store), "--out", str(out / name),
-              env={"XLA_FLAGS": "--xla_force_host_platform_device_count=1"})
+              env={"XLA_FLAGS": "--xla_force_host_platform_device_count=1",
+                   "JAX_COMPILATION_CACHE_DIR": str(out / "cache")})
     return out
 
 
