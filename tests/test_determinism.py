@@ -33,8 +33,8 @@ def rcnav(*args, env=None):
 def test_same_command_same_bytes(tmp_path, backend):
     args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
             "--batch", "2", "--backend", backend, "--full-rate", "--quiet"]
-    # C: the first run compiles into an empty cache of its own, the second loads from it
-    # (MJX: the suite's cache, whose programs test_mjx_batch_split_over_devices... reuses)
+    # C: the first run compiles into an empty cache of its own, the second loads from it (MJX
+    # keeps the suite's cache: test_mjx_batch_split_over_devices_agrees_with_one_device reuses it)
     env = {"JAX_COMPILATION_CACHE_DIR": str(tmp_path / "cache")} if backend == "c" else None
     rcnav(*args, "--out", str(tmp_path / "a"), env=env)
     if env:
@@ -58,10 +58,10 @@ TRAIN = ["train", "--task", "events", "--seeds", "4", "--neurons", "30", "--fold
 def one_device_training(store, tmp_path_factory):
     """The same training twice: compiled into an empty cache of its own, then loaded from it."""
     out = tmp_path_factory.mktemp("train1")
-    for name in ("a", "b"):
-        rcnav(*TRAIN, "--data", str(store), "--out", str(out / name),
-              env={"XLA_FLAGS": "--xla_force_host_platform_device_count=1",
-                   "JAX_COMPILATION_CACHE_DIR": str(out / "cache")})
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=1", "JAX_COMPILATION_CACHE_DIR": str(out / "cache")}
+    rcnav(*TRAIN, "--data", str(store), "--out", str(out / "a"), env=env)
+    assert any((out / "cache").iterdir())
+    rcnav(*TRAIN, "--data", str(store), "--out", str(out / "b"), env=env)
     return out
 
 
