@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # rcnav set-up and entry points. Usage:
 #   ./run.sh main          install, then run the main job (the default experiment) into runs/main/
-#   ./run.sh test [ARGS]   install, then run the whole test suite (pytest ARGS, e.g. -m fast)
+#   ./run.sh test [ARGS]   install, then run the whole test suite (pytest ARGS, e.g. -m "not slow")
 #   ./run.sh test-latest   the suite in .venv-latest against the newest versions pyproject.toml
 #                          allows, not the lock (to try a refresh; not what CI runs)
 #   ./run.sh lock          refresh requirements/lock-py3XX.txt (tools/lock.sh), then run ./run.sh test
