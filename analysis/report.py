@@ -19,7 +19,11 @@ DEVIATIONS = [
     "control period 0.02 s, sensor range 1.5 m and noise (sigma 0.02 on normalised distances) are our "
     "choices: the paper does not give them.",
     "Controller: a reactive wall follower, not the paper's learned controller (sec. 3): it follows one "
-    "side's wall. In worlds whose walls form islands (loops; none of the paper's five) it also switches "
+    "side's wall, an obstacle its side rays see counting as part of that wall (read as an opening, a box "
+    "on the followed side turned the robot round it and back into the pocket it came from: on exp. 5's "
+    "trajectory seeds 0-4 loitering 1.8-8.8 % before, 0.6-2.3 % after; test error, quick scale, "
+    "19.4 -> 17.7 % selected, 22.2 -> 20.4 % paper's readout; bench/results/exp5-5traj-quick-cpu2.md). "
+    "In worlds whose walls form islands (loops; none of the paper's five) it also switches "
     "side when a leaky integral of its own steering shows it circling an island (-300 degrees, time "
     "constant 2,000 steps) and at random (once per 20,000 steps on average, drawing a lane of 0 to 0.2 m "
     "extra wall distance), so it tours mazes with loops and open rooms too (bench/explore_suite.py). In "

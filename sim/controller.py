@@ -9,7 +9,10 @@ Constant forward speed; each step the heading changes by an adjustment in
 - wall following on one side (``side``: +1 right, -1 left): keeps the wall seen by the
   +-90 and +-67.5 degree rays of that side parallel and at ``follow_distance`` from the
   rim, turning round wall ends. In a maze without loops one side tours every room; it is
-  the explorer's systematic part. Obstacles are avoided, never followed.
+  the explorer's systematic part. An obstacle those rays see is part of the followed side
+  (a box beside a wall is a bump in it), so that it never reads as an opening: read as one,
+  a box on the followed side turned the robot towards it, round it and back into the pocket
+  it came from (in maze64_moving 1.8-8.8 % of the samples loitered so, 0.6-2.3 % without).
 - side switches, only in worlds whose walls form islands (``WorldParams.side_switching``,
   from the layout; a loop-free world is toured completely by one side's wall), which make
   it cover worlds with loops and open rooms: (a) a follower
@@ -100,11 +103,11 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     front = (metres[..., 6:11] + ~repulsive[..., 6:11] * p.sensor_range).min(axis=-1)   # |angle| <= 22.5
     blocked = c.front_gain * xp.maximum(1.0 - front / c.front_distance, 0.0)
     # The followed wall as the line through the hits of that side's 90 and 67.5 degree rays
-    # (from the chassis centre; a ray that sees no wall reads as far away): its angle to the
-    # heading (> 0: converging) and its distance from the centre. Rays 0 and 2 are -90 and
-    # -67.5 degrees (right), 16 and 14 their mirror images (left).
+    # (from the chassis centre; a ray that sees no wall or obstacle reads as far away): its
+    # angle to the heading (> 0: converging) and its distance from the centre. Rays 0 and 2
+    # are -90 and -67.5 degrees (right), 16 and 14 their mirror images (left).
     far = p.sensor_range + p.radius
-    centre = xp.where(wall, metres + p.radius, far)       # (..., 17) hit distance from the centre
+    centre = xp.where(repulsive, metres + p.radius, far)  # (..., 17) hit distance from the centre
     right = s.side > 0
     c90 = xp.where(right, centre[..., 0], centre[..., 16])
     c67 = xp.where(right, centre[..., 2], centre[..., 14])

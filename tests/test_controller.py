@@ -57,3 +57,28 @@ def test_kidnapping_moves_the_robot(worlds):
     assert np.linalg.norm(full["pose"][2000, :2] - target) < 1e-5
     assert full["location"][2000] == 54
     assert np.linalg.norm(full["pose"][1999, :2] - target) > 1.0
+
+
+def test_an_obstacle_on_the_followed_side_is_followed_not_an_opening(worlds):
+    """The +-90 and +-67.5 degree rays of the followed side seeing an obstacle steer as if they
+    saw a wall at those distances: read as an opening, a box beside the followed wall turned the
+    robot towards it and back into the pocket it came from (maze64_moving loitered so)."""
+    from rcnav.mjcf.constants import CLASS_NOTHING, CLASS_OBSTACLE, CLASS_WALL
+    from rcnav.sim.controller import ControllerParams, initial_explorer, steer
+    from rcnav.sim.params import host_params
+
+    p, c = host_params(worlds("maze64_moving").params), ControllerParams()
+    beside = 0.32                                     # centre to the followed surface [m]
+    metres = np.full(17, p.sensor_range)
+    metres[0], metres[2] = beside - p.radius, beside / np.sin(np.radians(67.5)) - p.radius
+    for side, rays in ((1.0, (0, 2)), (-1.0, (16, 14))):
+        state = initial_explorer(np)._replace(side=np.float32(side))
+        turns = {}
+        for seen in (CLASS_WALL, CLASS_OBSTACLE):
+            cls = np.full(17, CLASS_NOTHING)
+            cls[list(rays)] = seen
+            dist = metres[::-1] if side < 0 else metres
+            turns[seen], after = steer(np, p, c, dist / p.sensor_range, cls, state, np.float32(0), np.float32(1))
+            assert after.wall_memory == 0                # the followed side is not open
+        # the wall is 0.07 m beyond the follow distance: both turn towards it by the same amount
+        assert turns[CLASS_OBSTACLE] == pytest.approx(turns[CLASS_WALL]) and side * turns[CLASS_WALL] < 0
