@@ -12,7 +12,8 @@ Constant forward speed; each step the heading changes by an adjustment in
   the explorer's systematic part. An obstacle those rays see is part of the followed side
   (a box beside a wall is a bump in it), so that it never reads as an opening: read as one,
   a box on the followed side turned the robot towards it, round it and back into the pocket
-  it came from (in maze64_moving 1.8-8.8 % of the samples loitered so, 0.6-2.3 % without).
+  it came from (maze64_moving, trajectory seeds 0-4: 1.8-8.8 % of the samples loitered
+  when it did, 0.6-2.3 % now; bench/results/exp5-5traj-quick-cpu2.md).
 - side switches, only in worlds whose walls form islands (``WorldParams.side_switching``,
   from the layout; a loop-free world is toured completely by one side's wall), which make
   it cover worlds with loops and open rooms: (a) a follower
