@@ -139,6 +139,19 @@ class Layout(NamedTuple):
         """The inner splits that leave sub-block ``block`` out (one per other outer fold)."""
         return [i for i, (_, b) in enumerate(self.inner) if b == block]
 
+    def padded_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(sample (B, L), splits (B, k - 1), fold (B,)): the samples of each sub-block padded
+        to the longest one's length L with the index ``starts[-1]`` (one past the last sample:
+        the caller's padding row), the inner splits that leave each sub-block out, and its
+        outer fold. The in-memory harvest maps over sub-blocks with these: one compiled body,
+        not one per sub-block."""
+        starts = np.asarray(self.starts)
+        lengths = np.diff(starts)
+        offset = np.arange(lengths.max())
+        sample = np.where(offset < lengths[:, None], starts[:-1, None] + offset, starts[-1])
+        splits = np.array([self.left_out(j) for j in range(self.n_blocks)], np.int32)
+        return sample, splits, np.asarray(self.fold, np.int32)
+
     def bounds(self) -> list[int]:
         """Start of each outer fold, and the sequence length."""
         return [self.starts[j] for j in range(self.n_blocks) if j == 0 or self.fold[j] != self.fold[j - 1]] \
@@ -286,38 +299,41 @@ def chosen_confusion(z, cls, fold, fits, chosen, *, task: Task, readout: Readout
 
 def _one(res, hyper, u, classes, resets, *, layout: Layout, task: Task, readout: Readout, vectorize: bool):
     """Everything for one (grid point, reservoir) on one harvest held in memory: both readouts'
-    confusion counts (``nested_chunked`` computes the same in passes over chunks)."""
+    confusion counts (``nested_chunked`` computes the same in passes over chunks). The
+    sub-blocks, padded to one length (padding: zero states of class -1, which count nowhere),
+    are mapped over: a loop written out per sub-block compiled 0.35 s more per sub-block."""
     states, _ = harvest(res, hyper, u, resets=resets)
     all_classes = Task(task.n_classes, reject=False)         # indicators over every class
-    starts, w = layout.starts, layout.washout
-    blocks = [(states[a:b], classes[a:b]) for a, b in zip(starts[:-1], starts[1:])]
-    heads = [block_statistics(s[:w], c[:w], all_classes) for s, c in blocks]
-    bodies = [block_statistics(s[w:], c[w:], all_classes) for s, c in blocks]
-    stack = lambda xs: jax.tree.map(lambda *x: jnp.stack(x), *xs)   # noqa: E731
-    paper_readouts, inner_fits, outer_stats = split_fits(stack(heads), stack(bodies), hyper, layout=layout,
-                                                         task=task, readout=readout, vectorize=vectorize)
-    paper_conf = sum(block_confusion(s, c, layout.fold[j], paper_readouts, task)
-                     for j, (s, c) in enumerate(blocks))                                # (k, 2, C, C)
+    sample, splits, folds = layout.padded_blocks()
+    w = layout.washout
+    s = jnp.concatenate([states, jnp.zeros_like(states[:1])])[sample]                      # (B, L, N)
+    cls = jnp.concatenate([classes, jnp.full((1,), -1, classes.dtype)])[sample]             # (B, L)
+    heads = jax.vmap(lambda a, c: block_statistics(a[:w], c[:w], all_classes))(s, cls)
+    bodies = jax.vmap(lambda a, c: block_statistics(a[w:], c[w:], all_classes))(s, cls)
+    paper_readouts, inner_fits, outer_stats = split_fits(heads, bodies, hyper, layout=layout, task=task,
+                                                         readout=readout, vectorize=vectorize)
 
     # the selected readout: +-1 targets. The inner splits are fitted at every ridge and
-    # scored with every decision; then each outer fold is fitted and scored once, with the
-    # candidate its inner folds chose.
+    # scored with every decision on the sub-block they leave out; then each outer fold is
+    # fitted and scored once, with the candidate its inner folds chose.
+    def scores(block):
+        a, c, rows, fold = block
+        wrong, scored = inner_wrong(with_bias(a), c, jnp.arange(c.shape[0]), inner_fits[rows], task=task,
+                                    readout=readout)
+        return wrong, scored, block_confusion(a, c, fold, paper_readouts, task)
+
+    wrong, scored, paper_conf = jax.lax.map(scores, (s, cls, jnp.asarray(splits), jnp.asarray(folds)))
     k = layout.n_folds
     n_cand = len(readout.ridges) * len(readout.decisions(task))
-    blocks_z = [with_bias(s) for s, _ in blocks]
-    inner_err = jnp.zeros((k, n_cand), jnp.int32)
-    inner_n = jnp.zeros((k,), jnp.int32)
-    for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)):
-        rows = layout.left_out(j)
-        wrong, scored = inner_wrong(z, cls, jnp.arange(len(cls)), inner_fits[jnp.asarray(rows)], task=task,
-                                    readout=readout)
-        folds = jnp.asarray([layout.inner[i][0] for i in rows])
-        inner_err = inner_err.at[folds].add(wrong)
-        inner_n = inner_n.at[folds].add(scored)
+    split_fold = jnp.asarray(np.array(layout.inner, np.int32)[splits][..., 0].ravel())     # (B (k - 1),)
+    inner_err = jnp.zeros((k, n_cand), jnp.int32).at[split_fold].add(wrong.reshape(-1, n_cand))
+    inner_n = jnp.zeros((k,), jnp.int32).at[split_fold].add(jnp.repeat(scored, splits.shape[1]))
     chosen, sel_readouts = choose(inner_err, outer_stats, task=task, readout=readout, vectorize=vectorize)
-    chosen_conf = sum(chosen_confusion(z, cls, layout.fold[j], sel_readouts, chosen, task=task, readout=readout)
-                      for j, (z, (_, cls)) in enumerate(zip(blocks_z, blocks)))
-    return paper_conf, chosen_conf, chosen, inner_err, inner_n, paper_readouts, sel_readouts
+    chosen_conf = jax.lax.map(
+        lambda block: chosen_confusion(with_bias(block[0]), block[1], block[2], sel_readouts, chosen, task=task,
+                                       readout=readout), (s, cls, jnp.asarray(folds)))
+    return (paper_conf.sum(0, dtype=jnp.int32), chosen_conf.sum(0, dtype=jnp.int32), chosen, inner_err, inner_n,
+            paper_readouts, sel_readouts)
 
 
 class NestedResult(NamedTuple):

@@ -197,7 +197,7 @@ def rollout_c_batch(world: SimWorld, config: RolloutConfig, batch: int, start_ch
                                                    for b in range(batch)]
     for b, d in enumerate(datas):
         reset(world, d, None if starts is None else starts[b])
-    from .noise import block_noise, rollout_key      # JAX: imported by rollouts only (a replay needs none)
+    from .noise import chunk_noise, rollout_key      # JAX: imported by rollouts only (a replay needs none)
 
     keys = [rollout_key(config.seed + b) for b in range(batch)]
     if carries is not None:
@@ -216,7 +216,7 @@ def rollout_c_batch(world: SimWorld, config: RolloutConfig, batch: int, start_ch
         if index < start_chunk:
             continue
         length = min(config.chunk_steps, config.steps - start)
-        draws = [block_noise(key, start // factor, length // factor, factor, n_k) for key in keys]
+        draws = [chunk_noise(key, start // factor, length // factor, factor, n_k) for key in keys]
         # (length, B, ...): the draws of step i for every rollout at once
         n_dist, n_wander, n_blink, n_switch = (np.stack([np.asarray(d[j], np.float64) for d in draws], axis=1)
                                                for j in range(4))

@@ -12,6 +12,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rcnav.mjcf.constants import N_RAYS
 
@@ -38,3 +39,11 @@ def block_noise(key, first_block, n_blocks: int, factor: int, n_obstacles: int) 
                          jax.random.uniform(k_switch, (factor,), jnp.float32))
     draws = jax.vmap(one)(first_block + jnp.arange(n_blocks))
     return jax.tree.map(lambda x: x.reshape((n_blocks * factor,) + x.shape[2:]), draws)
+
+
+def chunk_noise(key, first_block: int, n_blocks: int, factor: int, n_obstacles: int) -> StepNoise:
+    """``block_noise`` as NumPy float32 arrays, drawn one block per call: the C backend's
+    chunks differ in length from one run to the next, and a program per length cost 2-5 s
+    of compilation each (the same draws bit for bit: tests/test_step.py)."""
+    blocks = [block_noise(key, b, 1, factor, n_obstacles) for b in range(first_block, first_block + n_blocks)]
+    return StepNoise(*(np.concatenate([np.asarray(b[j]) for b in blocks]) for j in range(len(StepNoise._fields))))

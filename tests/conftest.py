@@ -14,6 +14,19 @@ import pytest  # noqa: E402
 # ``jax.numpy_rank_promotion("raise")`` locally.
 
 
+@pytest.fixture(autouse=True)
+def _environment_kept():
+    """A test that runs the command line in this process (``main([...])``) leaves the
+    environment as it found it: the commands set ``XLA_FLAGS`` for the rest of their
+    process (host devices, deterministic kernels), and a later test's child process would
+    inherit them, start other XLA devices and miss every program the suite compiled."""
+    saved = dict(os.environ)
+    yield
+    if dict(os.environ) != saved:
+        os.environ.clear()
+        os.environ.update(saved)
+
+
 @pytest.fixture(scope="session")
 def worlds():
     from rcnav.sim.world import make_world

@@ -100,3 +100,16 @@ def test_one_carry_format(worlds):
     (chunk,) = list(rollout_c(world, RolloutConfig(world="maze64_moving", steps=200, chunk_steps=200)))
     assert set(chunk.carry) == ({f"data_{k}" for k in CARRY_FIELDS}
                                 | {f"agent_{k}" for k in A.AgentState._fields})
+
+
+def test_the_c_backends_noise_is_block_noise_bit_for_bit():
+    """``chunk_noise`` (one block per call, one compiled program for every chunk length)
+    draws what ``block_noise`` draws for the whole chunk at once."""
+    from rcnav.sim.noise import chunk_noise
+
+    for seed, first, n, n_k in ((0, 0, 12, 11), (3, 37, 3, 1), (11, 5, 2, 0)):
+        whole = block_noise(rollout_key(seed), first, n, 100, n_k)
+        parts = chunk_noise(rollout_key(seed), first, n, 100, n_k)
+        for a, b in zip(whole, parts):
+            assert b.dtype == np.float32 and b.shape == a.shape
+            np.testing.assert_array_equal(np.asarray(a).view(np.uint32), b.view(np.uint32))
