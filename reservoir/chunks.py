@@ -27,3 +27,21 @@ def padded(x: np.ndarray, a: int, b: int, size: int, value=0) -> np.ndarray:
     """``x[a:b]`` padded with ``value`` to ``size`` rows."""
     part = np.asarray(x[a:b])
     return np.pad(part, ((0, size - (b - a)),) + ((0, 0),) * (part.ndim - 1), constant_values=value)
+
+
+def block_samples(bounds) -> np.ndarray:
+    """(B, L) sample indices of the blocks ``bounds[j]:bounds[j + 1]``, each padded to the
+    longest one's length L with ``bounds[-1]`` (one past the last sample: the caller appends
+    a padding row there). Mapping one function over the padded blocks compiles it once;
+    written out per block it compiled once per block."""
+    bounds = np.asarray(bounds)
+    lengths = np.diff(bounds)
+    offset = np.arange(lengths.max())
+    return np.where(offset < lengths[:, None], bounds[:-1, None] + offset, bounds[-1])
+
+
+def padded_rows(x, sample: np.ndarray, value=0):
+    """``x`` (T, ...) gathered at ``sample`` (from ``block_samples``), index T reading ``value``."""
+    import jax.numpy as jnp
+
+    return jnp.concatenate([x, jnp.full((1,) + x.shape[1:], value, x.dtype)])[sample]

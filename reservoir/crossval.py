@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, PartitionSpec as P
 
-from .chunks import CHUNK, chunk_size, padded, spans
+from .chunks import CHUNK, block_samples, chunk_size, padded, padded_rows, spans
 from .config import Architecture, Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .network import Reservoir, harvest, make_reservoir
 from .readout import (FoldStatistics, Task, add_statistics, block_confusion, block_statistics, fit_folds,
@@ -67,14 +67,18 @@ def _each(fn, xs, vectorize: bool):
 
 
 def _fused(res, grid, u, classes, *, bounds, task, vectorize):
-    """Harvest, fold sums, fits and scores of every (grid point, seed)."""
+    """Harvest, fold sums, fits and scores of every (grid point, seed); the folds padded to
+    one length (``chunks.block_samples``: zero states of class -1, counted nowhere) and
+    mapped over."""
+    sample = block_samples(bounds)
+    folds = jnp.arange(len(bounds) - 1)
+
     def one(h, r):
         states, _ = harvest(r, h, u)
-        blocks = [(states[a:b], classes[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
-        stats = jax.tree.map(lambda *x: jnp.stack(x), *[block_statistics(s, c, task) for s, c in blocks])
-        readouts = fit_folds(stats, h.ridge)
-        confusion = sum(block_confusion(s, c, k, readouts, task) for k, (s, c) in enumerate(blocks))
-        return confusion, readouts
+        s, c = padded_rows(states, sample), padded_rows(classes, sample, -1)
+        readouts = fit_folds(jax.vmap(lambda a, b: block_statistics(a, b, task))(s, c), h.ridge)
+        confusion = jax.lax.map(lambda xs: block_confusion(*xs, readouts, task), (s, c, folds))
+        return confusion.sum(0, dtype=jnp.int32), readouts
     return _each(lambda h: _each(lambda r: one(h, r), res, vectorize), grid, vectorize)
 
 

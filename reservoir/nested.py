@@ -42,7 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .chunks import CHUNK
+from .chunks import CHUNK, block_samples, padded_rows
 from .config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
 from .network import Reservoir, harvest
@@ -140,17 +140,11 @@ class Layout(NamedTuple):
         return [i for i, (_, b) in enumerate(self.inner) if b == block]
 
     def padded_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(sample (B, L), splits (B, k - 1), fold (B,)): the samples of each sub-block padded
-        to the longest one's length L with the index ``starts[-1]`` (one past the last sample:
-        the caller's padding row), the inner splits that leave each sub-block out, and its
-        outer fold. The in-memory harvest maps over sub-blocks with these: one compiled body,
-        not one per sub-block."""
-        starts = np.asarray(self.starts)
-        lengths = np.diff(starts)
-        offset = np.arange(lengths.max())
-        sample = np.where(offset < lengths[:, None], starts[:-1, None] + offset, starts[-1])
+        """(sample (B, L), splits (B, k - 1), fold (B,)): the sub-blocks' samples padded to one
+        length (``chunks.block_samples``), the inner splits that leave each sub-block out, and
+        its outer fold."""
         splits = np.array([self.left_out(j) for j in range(self.n_blocks)], np.int32)
-        return sample, splits, np.asarray(self.fold, np.int32)
+        return block_samples(self.starts), splits, np.asarray(self.fold, np.int32)
 
     def bounds(self) -> list[int]:
         """Start of each outer fold, and the sequence length."""
@@ -306,8 +300,7 @@ def _one(res, hyper, u, classes, resets, *, layout: Layout, task: Task, readout:
     all_classes = Task(task.n_classes, reject=False)         # indicators over every class
     sample, splits, folds = layout.padded_blocks()
     w = layout.washout
-    s = jnp.concatenate([states, jnp.zeros_like(states[:1])])[sample]                      # (B, L, N)
-    cls = jnp.concatenate([classes, jnp.full((1,), -1, classes.dtype)])[sample]             # (B, L)
+    s, cls = padded_rows(states, sample), padded_rows(classes, sample, -1)                  # (B, L, N), (B, L)
     heads = jax.vmap(lambda a, c: block_statistics(a[:w], c[:w], all_classes))(s, cls)
     bodies = jax.vmap(lambda a, c: block_statistics(a[w:], c[w:], all_classes))(s, cls)
     paper_readouts, inner_fits, outer_stats = split_fits(heads, bodies, hyper, layout=layout, task=task,
