@@ -118,8 +118,11 @@ class MjxRollout:
         self.ray_pass = partial(cast, rays)      # (m, data, pnt, vecs) -> (dist, geom)
         self.points = jnp.asarray(np.array(world.spec.location_points, np.float32).reshape(-1, 2))
         # model and params are arguments, not constants baked into the program: compiling is
-        # faster and one compiled program serves every seed and config of a world and shape
-        self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"))
+        # faster and one compiled program serves every seed and config of a world and shape.
+        # Sharded, every output keeps the batch sharding: XLA left 17 of the carry's leaves
+        # replicated, so the second chunk's inputs differed and compiled a second program
+        self.chunk_fn = jax.jit(self._chunk, static_argnames=("length", "full_rate"),
+                                **({} if self.sharding is None else {"out_shardings": self.sharding}))
 
         # the paper's start is one state for all elements; random starts are one per element
         self.per_element = config.start != "paper"

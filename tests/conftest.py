@@ -4,8 +4,12 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("MUJOCO_GL", "osmesa")   # read once, when MuJoCo is first imported
 
 from rcnav.compile_cache import enable_compile_cache  # noqa: E402
+from rcnav.sim.determinism import deterministic_gpu  # noqa: E402
 
 enable_compile_cache()   # as the command line does: every program compiled once per suite run
+# XLA_FLAGS as `rcnav generate` sets them (no effect on a CPU, but part of every program's
+# cache key): the MJX programs compiled here and in the commands' child processes are shared
+deterministic_gpu()
 
 import pytest  # noqa: E402
 

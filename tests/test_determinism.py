@@ -104,8 +104,12 @@ def test_mjx_batch_split_over_devices_agrees_with_one_device(tmp_path):
     args = ["generate", "--world", "corridor_blink", "--steps", "600", "--chunk-steps", "200", "--seed", "11",
             "--batch", "2", "--backend", "mjx", "--full-rate", "--quiet"]
     for devices in (1, 2):
+        # the sharded run compiles into a cache of its own: one chunk program for its 3 chunks
+        # (the carry keeps its sharding from chunk to chunk; a replicated leaf compiled another)
         rcnav(*args, "--out", str(tmp_path / f"d{devices}"),
-              env={} if devices == 1 else {"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"})
+              env={} if devices == 1 else {"XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}",
+                                           "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "cache2")})
+    assert len(list((tmp_path / "cache2").glob("jit__chunk-*-cache"))) == 1
     for seed in (11, 12):
         for group in ("resampled", "full"):
             one = open_dataset(tmp_path / "d1" / f"corridor_blink_seed{seed}.zarr", group)

@@ -46,7 +46,8 @@ def test_put_refuses_duplicates():
 
 
 def test_guard_resets_only_the_broken_element(worlds):
-    runner = MjxRollout(worlds("corridor_blink"), CFG, batch=3)
+    # batch 2, as generate_batch runs CFG in the other tests: the same compiled program
+    runner = MjxRollout(worlds("corridor_blink"), CFG, batch=2)
     clean = runner.initial_carry()
     data, state = clean
     broken = (data.replace(qvel=data.qvel.at[1, 0].set(jnp.nan)), state)
@@ -57,7 +58,7 @@ def test_guard_resets_only_the_broken_element(worlds):
     for name, value in jax.device_get(full_b).items():
         assert np.all(np.isfinite(value)), name
         clean_value = np.asarray(full_c[name])
-        assert np.array_equal(value[[0, 2]], clean_value[[0, 2]]), name
+        assert np.array_equal(value[0], clean_value[0]), name
         assert np.array_equal(value[1], clean_value[1]), name   # reset to the start it began from
 
 
