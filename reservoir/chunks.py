@@ -32,8 +32,8 @@ def padded(x: np.ndarray, a: int, b: int, size: int, value=0) -> np.ndarray:
 def block_samples(bounds) -> np.ndarray:
     """(B, L) sample indices of the blocks ``bounds[j]:bounds[j + 1]``, each padded to the
     longest one's length L with ``bounds[-1]`` (one past the last sample: the caller appends
-    a padding row there). Mapping one function over the padded blocks compiles it once;
-    written out per block it compiled once per block."""
+    a padding row there). A function mapped over the padded blocks is compiled once; a loop
+    written out per block put one copy of it per block in the program."""
     bounds = np.asarray(bounds)
     lengths = np.diff(bounds)
     offset = np.arange(lengths.max())
