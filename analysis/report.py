@@ -145,7 +145,8 @@ def table1_markdown(rows: list[dict], trajectories: int, seeds: int) -> str:
         lines.append(
             f"| {r['experiment']} | {r['world']} | {r['task']} | {r['samples']:,} | "
             f"{_pct(r['paper_figure_test_error'])} ({_pct(r['paper_figure_train_error'])}) | "
-            f"{cell(r, 'paper_test_error')} | {cell(r, 'paper_train_error')} | {cell(r, 'paper_baseline_test_error')} | "
+            f"{cell(r, 'paper_test_error')} | {cell(r, 'paper_train_error')} | "
+            f"{cell(r, 'paper_baseline_test_error')} | "
             f"{cell(r, 'selected_test_error')} | {cell(r, 'selected_train_error')} | "
             f"{cell(r, 'selected_baseline_test_error')} | {_pct(r['no_event_error'])} | "
             f"{'' if r['mean_distance_m'] is None else format(r['mean_distance_m'], '.3f')} | {sd_traj} |")

@@ -124,6 +124,15 @@ HAND_MAZES = {
 }
 
 
+def hall(rooms_y: int, rooms_x: int) -> list[str]:
+    """An open hall of ``rooms_y`` x ``rooms_x`` rooms with a one-cell pillar at every inner
+    wall corner (``HAND_MAZES["pillars"]`` is ``hall(3, 5)``): a compact grid as
+    :func:`perfect_maze`'s, whose pillars are all islands."""
+    inner = "".join(FLOOR if j % 2 == 0 else WALL for j in range(2 * rooms_x - 1))
+    rows = [WALL + (FLOOR * (2 * rooms_x - 1) if i % 2 else inner) + WALL for i in range(1, 2 * rooms_y)]
+    return [WALL * (2 * rooms_x + 1)] + rows + [WALL * (2 * rooms_x + 1)]
+
+
 def maze_spec(name: str, compact: list[str], start_location: int = 0):
     """A world of an expanded compact maze with maze64's dimensions (0.6 m rooms and
     passages, 0.2 m walls, a location point at every room), robot and sensors."""
@@ -153,4 +162,25 @@ def suite(per_size: int = 5) -> dict:
     for rooms, loops in ((7, 2), (7, 6)):
         worlds[f"loops{rooms}x{rooms}_{loops}"] = maze_spec(f"loops{rooms}x{rooms}_{loops}",
                                                             loop_maze(rooms, rooms, 3, loops))
+    return worlds
+
+
+DEV_LABMAZE_SEEDS = (5, 6, 7, 8)        # disjoint from the suite's (0 .. per_size - 1 <= 4)
+
+
+def dev_suite() -> dict:
+    """Worlds for developing the explorer, apart from :func:`suite` so that the suite stays a
+    set of worlds nobody tuned on: labmaze layouts of the suite's two middle sizes at seeds
+    ``DEV_LABMAZE_SEEDS``, two halls of pillars of other sizes than the suite's, and two random
+    loop mazes of other sizes and seeds. Name -> WorldSpec."""
+    worlds = {}
+    for h, w, rooms in SUITE_SIZES[1:3]:
+        for seed in DEV_LABMAZE_SEEDS:
+            name = f"dev_labmaze{h}x{w}_s{seed}"
+            worlds[name] = maze_spec(name, labmaze_layout(h, w, seed, max_rooms=rooms))
+    for ry, rx in ((4, 7), (3, 4)):
+        worlds[f"dev_hall{ry}x{rx}"] = maze_spec(f"dev_hall{ry}x{rx}", hall(ry, rx))
+    for rooms, seed, loops in ((6, 11, 4), (8, 5, 8)):
+        name = f"dev_loops{rooms}x{rooms}_{loops}"
+        worlds[name] = maze_spec(name, loop_maze(rooms, rooms, seed, loops))
     return worlds

@@ -14,7 +14,8 @@ from .nested import NestedResult, Readout, nested_cross_validate
 from .readout import Task, UnderdeterminedWarning, fisher_relabel, winner_take_all
 
 __all__ = ["Architecture", "Hyperparameters", "ReservoirConfigError", "Reservoir", "Task",
-           "as_grid", "cross_validate", "fit_readouts", "fold_bounds", "predict", "cv_predictions", "fisher_relabel", "harvest",
+           "as_grid", "cross_validate", "fit_readouts", "fold_bounds", "predict", "cv_predictions", "fisher_relabel",
+           "harvest",
            "hyperparameter_grid", "make_reservoir", "nested_cross_validate", "NestedResult", "Readout",
            "UnderdeterminedWarning", "make_reservoirs", "rates", "recurrent_weights",
            "spectral_radius", "validate_architecture", "validate_hyperparameters", "winner_take_all"]

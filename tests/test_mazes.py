@@ -30,3 +30,16 @@ def test_labmaze_layout_uses_our_characters():
     assert len(rows) == 11 and len(rows[0]) == 13
     assert set("".join(rows)) <= {"#", "."}
     assert set(rows[0]) == {"#"}
+
+
+def test_hall_and_the_development_set():
+    from rcnav.mjcf.mazes import HAND_MAZES, dev_suite, hall, maze_spec, suite
+
+    assert hall(3, 5) == HAND_MAZES["pillars"]
+    spec = maze_spec("h", hall(2, 3))
+    assert len(spec.location_points) == 6 and spec.wall_islands == 2     # a pillar per inner corner
+    dev = dev_suite()
+    assert not set(dev) & set(suite())                                   # apart from the suite
+    layouts = {spec.layout for spec in suite().values()}
+    assert all(spec.layout not in layouts for spec in dev.values())      # and no layout of it
+    assert all(spec.wall_islands > 0 for spec in dev.values())

@@ -31,7 +31,8 @@ def test_store_keeps_its_world_when_the_file_changes(tmp_path):
         warnings.simplefilter("error", WorldChangedWarning)
         original = store_world(data)                      # unchanged file: no warning
     assert original == mjcf.load_world(str(world))
-    world.write_text(text.replace('name = "corridor"', 'name = "corridor_copy"').replace("duration = 3", "duration = 5"))
+    world.write_text(text.replace('name = "corridor"', 'name = "corridor_copy"')
+                     .replace("duration = 3", "duration = 5"))
     with pytest.warns(WorldChangedWarning, match=r"s\.zarr.*corridor_copy\.toml.*'events'"):
         kept = store_world(data)
     assert kept == original and kept.events[0].duration == 3
