@@ -82,3 +82,51 @@ def test_an_obstacle_on_the_followed_side_is_followed_not_an_opening(worlds):
             assert after.wall_memory == 0                # the followed side is not open
         # the wall is 0.07 m beyond the follow distance: both turn towards it by the same amount
         assert turns[CLASS_OBSTACLE] == pytest.approx(turns[CLASS_WALL]) and side * turns[CLASS_WALL] < 0
+
+
+def test_a_circling_switch_leaves_straight_where_the_new_side_is_open():
+    """Circling an island on its right (the turn integral past -circling_deg) in a world with
+    islands, the explorer switches to its left; where nothing is there (a pillar in a hall) it
+    goes straight for ``leave_steps``, then drifts left as a follower that lost its wall
+    (turning round the empty side at once, it circled the next pillar: a figure of eight);
+    where a wall is there, it follows that wall at once."""
+    from rcnav.mjcf.constants import CLASS_NOTHING, CLASS_WALL
+    from rcnav.mjcf.mazes import HAND_MAZES, maze_spec
+    from rcnav.sim.controller import ControllerParams, initial_explorer, steer
+    from rcnav.sim.params import host_params
+    from rcnav.sim.world import make_world
+
+    p, c = host_params(make_world(maze_spec("pillars", HAND_MAZES["pillars"])).params), ControllerParams()
+    assert p.side_switching > 0
+    beside = p.radius + c.follow_distance                        # centre to the followed face [m]
+    wall_at = {"right": (0, 2), "left": (16, 14)}
+
+    def seen(*sides):
+        metres, cls = np.full(17, p.sensor_range), np.full(17, CLASS_NOTHING)
+        for side in sides:                                       # a wall parallel to the heading
+            r90, r67 = wall_at[side]
+            metres[[r90, r67]] = beside - p.radius, beside / np.sin(np.radians(67.5)) - p.radius
+            cls[[r90, r67]] = CLASS_WALL
+        return metres / p.sensor_range, cls
+
+    zero, no_switch = np.float32(0), np.float32(1)
+    circling = initial_explorer(np)._replace(turned=np.float32(-c.circling_deg - 50))
+    _, state = steer(np, p, c, *seen("right"), circling, zero, no_switch)
+    assert state.side == -1 and state.leaving == c.leave_steps
+    for _ in range(3):                             # the leg: no wall followed, the left counts as lost
+        turn, state = steer(np, p, c, *seen("right"), state, zero, no_switch)
+        assert turn == 0 and state.wall_memory == c.lost_steps and state.side == -1
+    turn, state = steer(np, p, c, *seen("right", "left"), state, zero, no_switch)
+    assert turn == 0 and 0 < state.leaving < c.leave_steps   # a wall seen during the leg: still straight
+    state = state._replace(leaving=np.int32(1))
+    _, state = steer(np, p, c, *seen("right"), state, zero, no_switch)
+    assert state.leaving == 0
+    turn, state = steer(np, p, c, *seen("right"), state, zero, no_switch)
+    assert 0 < turn <= c.search_turn + 1e-6        # a slow drift to the left, not a turn round it
+    _, state = steer(np, p, c, *seen("left"), state, zero, no_switch)
+    assert state.wall_memory == 0                  # a wall on the new side: followed again
+    # a wall on the new side at the switch: no leg, that wall is followed at once
+    _, state = steer(np, p, c, *seen("right", "left"), circling, zero, no_switch)
+    assert state.side == -1 and state.leaving == c.leave_steps
+    _, state = steer(np, p, c, *seen("right", "left"), state, zero, no_switch)
+    assert state.leaving == 0 and state.wall_memory == 0
