@@ -25,10 +25,8 @@ DEVIATIONS = [
     "19.4 -> 17.7 % selected, 22.2 -> 20.4 % paper's readout; bench/results/exp5-5traj-quick-cpu2.md). "
     "In worlds whose walls form islands (loops; none of the paper's five) it also switches "
     "side when a leaky integral of its own steering shows it circling an island (-300 degrees, time "
-    "constant 2,000 steps; where nothing is on the new side, as round a pillar in a hall, it first goes "
-    "2 m straight: bench/results/explore-dev-cpu2.md) and at random (once per 20,000 steps on average, "
-    "drawing a lane of 0 to 0.2 m extra wall distance), so it tours mazes with loops and open rooms "
-    "too (bench/explore_suite.py). In "
+    "constant 2,000 steps) and at random (once per 20,000 steps on average, drawing a lane of 0 to 0.2 m "
+    "extra wall distance), so it tours mazes with loops and open rooms too (bench/explore_suite.py). In "
     "the loop-free worlds one side's tour visits every room, and random switches cost localisation: "
     "with them on in every world, exp. 3 read 30.9 % and exp. 4 31.5 % (trajectory 0, "
     "bench/results/reproduce-paper-1traj-cpu2-random-switches.md).",
