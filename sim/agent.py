@@ -26,7 +26,6 @@ class AgentState(NamedTuple):
     side: object            # () float32 +1: the right wall is followed, -1: the left
     turned: object          # () float32 leaky integral of the steering [deg]
     lane: object            # () float32 extra follow distance [m]
-    leaving: object         # () int32 steps left of the straight leg after a circling switch
     event_id: object        # () int32 last event started
     event_timer: object     # () int32 steps its label still lasts
     target_timer: object    # (nT,) int32 refractory countdown, 0 = target in place

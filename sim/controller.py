@@ -20,16 +20,11 @@ Constant forward speed; each step the heading changes by an adjustment in
   that circles a wall component (an island) turns by -360 degrees per lap on its followed
   side; a leaky integral of its own steering (``turned``, time constant
   ``circling_steps``) below ``-circling_deg`` switches the side, so it leaves the island
-  along the wall opposite; where there is none (an island in an open room, a pillar in a
-  hall) it leaves straight, ``leave_steps`` with no wall followed (avoidance and the front
-  rule kept), then drifts to the new side as a follower that lost its wall (turning round
-  the empty side at once, it circled the next pillar: a figure of eight; measured on the
-  development set, bench/results/explore-dev-cpu2.md); (b) at random, once per
-  ``switch_steps`` steps on average (explicit uniform draws), the side flips and a new
-  *lane* is drawn, an extra follow distance in [0, ``lane_max``): corridors between
-  islands are reached, and in open rooms the robot sweeps a band at that distance from the
-  walls (in corridors narrower than the lane it keeps to the far side), so the middle of a
-  room is visited too.
+  along the wall opposite; (b) at random, once per ``switch_steps`` steps on average
+  (explicit uniform draws), the side flips and a new *lane* is drawn, an extra follow
+  distance in [0, ``lane_max``): corridors between islands are reached, and in open rooms
+  the robot sweeps a band at that distance from the walls (in corridors narrower than the
+  lane it keeps to the far side), so the middle of a room is visited too.
 - attraction: towards visible targets (replacing wall following while one is seen);
 - wander: an Ornstein-Uhlenbeck process driven by explicit noise, so that the robot
   does not settle into one exact cycle.
@@ -66,7 +61,6 @@ class ControllerParams(NamedTuple):
     search_turn: float = 0.25      # [deg/step] drift to the followed side while the wall is lost
     circling_steps: float = 2000.0  # time constant of the turn integral [steps]
     circling_deg: float = 300.0    # turn integral (on the followed side) that switches the side
-    leave_steps: int = 500         # straight leg after a circling switch to an open side [steps] (2 m; 0: none)
     switch_steps: float = 20000.0  # mean steps between random side switches (0: none)
     lane_max: float = 0.2          # [m] largest extra follow distance drawn at a random switch
     target_gain: float = 0.3       # [deg/step per deg]
@@ -80,13 +74,12 @@ class ExplorerState(NamedTuple):
     side: object          # () float32 +1: right wall followed, -1: left
     turned: object        # () float32 leaky integral of the steering [deg]
     lane: object          # () float32 extra follow distance [m]
-    leaving: object       # () int32 steps left of the straight leg after a circling switch
 
 
 def initial_explorer(xp) -> ExplorerState:
     return ExplorerState(wander=xp.zeros((), xp.float32), wall_memory=xp.zeros((), xp.int32),
                          side=xp.ones((), xp.float32), turned=xp.zeros((), xp.float32),
-                         lane=xp.zeros((), xp.float32), leaving=xp.zeros((), xp.int32))
+                         lane=xp.zeros((), xp.float32))
 
 
 def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: ExplorerState,
@@ -126,11 +119,7 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     # Steps since the followed wall was last seen: round a wall end the robot turns towards
     # it sharply; having lost the wall for long it only drifts that way, so that it does not
     # circle in open space but finds the next wall.
-    # The straight leg after a circling switch, where the new side is open on its first step
-    # (else the wall there is followed at once): no wall followed, the new side's counts as lost.
-    leaving = (s.leaving > 0) & (side_open | (s.leaving < c.leave_steps))
     wall_memory = xp.where(side_open, xp.minimum(s.wall_memory + 1, c.lost_steps), 0)
-    wall_memory = xp.where(leaving, c.lost_steps, wall_memory)
     following = wall_memory < c.lost_steps
     limit = xp.where(following, c.follow_max, c.search_turn)
     # in the followed side's frame: > 0 turns away from the followed wall
@@ -144,7 +133,6 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     n_target = target.sum(axis=-1)
     attract = c.target_gain * (target * angle).sum(axis=-1) / xp.maximum(n_target, 1)
     wander = (1.0 - c.wander_decay) * s.wander + c.wander_sigma * wander_noise
-    follow = xp.where(leaving, 0.0, follow)
     turn = avoid + s.side * blocked + xp.where(n_target > 0, attract, s.side * follow) + wander
     turn = clip(xp, turn, -p.max_turn_deg, p.max_turn_deg)
     # Side switches: circling an island on the followed side, or at random.
@@ -159,7 +147,5 @@ def steer(xp, p: WorldParams, c: ControllerParams, distance, hit_class, s: Explo
     # a random switch also draws the lane (the triggering draw rescaled: uniform on [0, 1))
     lane = xp.where(drawn, c.lane_max * switch_uniform / xp.maximum(chance, 1e-30), s.lane).astype(xp.float32)
     state = ExplorerState(wander=wander, wall_memory=xp.where(switch, 0, wall_memory).astype(xp.int32),
-                          side=side, turned=xp.where(switch, 0.0, turned).astype(xp.float32), lane=lane,
-                          leaving=xp.where(circling, c.leave_steps,
-                                           xp.where(leaving, s.leaving - 1, 0)).astype(xp.int32))
+                          side=side, turned=xp.where(switch, 0.0, turned).astype(xp.float32), lane=lane)
     return turn, state

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rcnav.sim import agent as A
-from rcnav.sim.controller import ControllerParams, ExplorerState
+from rcnav.sim.controller import ControllerParams
 from rcnav.sim.params import host_params
 from rcnav.sim.resample import resample_records
 
@@ -18,8 +18,7 @@ def test_agent_step_numpy_equals_jax(worlds, name):
         from rcnav.mjcf.mazes import HAND_MAZES, maze_spec
         from rcnav.sim.world import make_world
         w = make_world(maze_spec("ring", HAND_MAZES["ring"]))
-        c = ControllerParams(switch_steps=2.0, circling_steps=5.0, circling_deg=10.0,   # switches often
-                             leave_steps=3)                                            # short legs
+        c = ControllerParams(switch_steps=2.0, circling_steps=5.0, circling_deg=10.0)   # switches often
     else:
         w = worlds(name)
         c = ControllerParams()
@@ -34,9 +33,7 @@ def test_agent_step_numpy_equals_jax(worlds, name):
 
     state_np = A.initial_state(np, hp, np.array(w.spec.start_point))
     state_jx = A.initial_state(jnp, jp, jnp.array(w.spec.start_point))
-    if name == "ring":      # circling on the followed side from the first step: a straight leg starts
-        state_np, state_jx = (s._replace(turned=-50 * s.side) for s in (state_np, state_jx))
-    sides, legs = set(), set()
+    sides = set()
     for _ in range(20):
         x, y = w.spec.start_point
         pose = np.array([x + rng.normal(0, 0.05), y + rng.normal(0, 0.05), rng.uniform(-3, 3)])
@@ -54,14 +51,12 @@ def test_agent_step_numpy_equals_jax(worlds, name):
         np.testing.assert_allclose(np.asarray(wh2), wh1, rtol=1e-4, atol=1e-5)
         for a, b in zip(rec1, rec2):
             np.testing.assert_allclose(np.asarray(b, np.float64), np.asarray(a, np.float64), rtol=1e-4, atol=1e-5)
-        for f in ExplorerState._fields:
+        for f in ("wander", "wall_memory", "side", "turned", "lane"):
             np.testing.assert_allclose(np.asarray(getattr(s2, f), np.float64), np.asarray(getattr(s1, f), np.float64),
                                        rtol=1e-4, atol=1e-4, err_msg=f)
         sides.add(float(s1.side))
-        legs.add(int(s1.leaving) > 0)
         state_np, state_jx = s1, s2
     assert name != "ring" or sides == {1.0, -1.0}      # both followers were exercised
-    assert name != "ring" or legs == {True, False}     # and the leg after a circling switch
 
 
 def test_resampling_numpy_equals_jax():
