@@ -120,6 +120,8 @@ def table1_rows(results) -> list[dict]:
         for readout, figs in r.detection.items():
             row.update({f"{readout}_{k}": v for k, v in figs.items()})
         row.update(no_event_error=r.no_event, mean_distance_m=r.distance_m, selection=r.selection)
+        for readout, figs in r.anatomy.items():
+            row.update({f"{readout}_{k}": v for k, v in figs.items()})
         rows.append(row)
     return rows
 
@@ -221,6 +223,45 @@ def ablation_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def anatomy_markdown(rows: list[dict]) -> str:
+    """Where the test errors lie (analysis.error_anatomy), and for each target the selected
+    readout misses, by how much and what of it is timing."""
+    lines = ["Where the test errors lie (cross-validated predictions, every sample scored by the fold that "
+             "held it out; mean over reservoirs and trajectories): a *slip* is a wrong sample given the true "
+             "class of the sample just before or after it, i.e. a label change (an event's start or end, the "
+             "move to the next location point) one sample early or late. Which resampled sample carries a "
+             "change depends on where in its 100-step block the crossing fell, which the readings show only "
+             "through their block means and the noise. *Neighbouring point*: a wrong location that lies "
+             "within 1.25 x the points' median spacing of the true one.", "",
+             "| exp. | readout | test error | slips (share of errors) | error without slips | "
+             "neighbouring point (share of errors) |", "|---:|---|---:|---:|---:|---:|"]
+    for r in rows:
+        for readout, label in (("paper", "paper's"), ("selected", "selected")):
+            if f"{readout}_slip_share" not in r:
+                continue
+            near = r.get(f"{readout}_neighbour_share")
+            lines.append(f"| {r['experiment']} | {label} | {_pct(r[f'{readout}_error'])} | "
+                         f"{_pct(r[f'{readout}_slip_share'])} | {_pct(r[f'{readout}_error_without_slips'])} | "
+                         f"{'' if near is None else _pct(near)} |")
+    missed = [r for r in rows if "selected_slip_share" in r
+              and r["selected_test_error_mean"] > r["paper_figure_test_error"]]
+    if missed:
+        lines += ["", "Targets the selected readout misses:", ""]
+    for r in missed:
+        gap = r["selected_test_error_mean"] - r["paper_figure_test_error"]
+        left = r["selected_error_without_slips"]
+        timing = ("what is left is below the paper's whole figure, so the gap lies in the timing of label changes"
+                  if left <= r["paper_figure_test_error"] else "what is left still exceeds the paper's figure")
+        lines.append(f"- exp. {r['experiment']}: {_pct(r['selected_test_error_mean'])} against the paper's "
+                     f"{_pct(r['paper_figure_test_error'])}, {100 * gap:.1f} points over; "
+                     f"{_pct(r['selected_slip_share'])} of its wrong samples are slips and the error without "
+                     f"them is {_pct(left)}: {timing}."
+                     + (" The paper gives neither the event duration nor the sensor noise: in the same corridor "
+                        "without noise the selected readout reads 1.1 % (bench/results/paper-rule-cpu2.md)."
+                        if r["task"] == "events" else ""))
+    return "\n".join(lines) + "\n"
+
+
 def targets(rows, ablation, kidnap) -> list[tuple[str, bool, str]]:
     out = []
     for r in rows:
@@ -276,7 +317,8 @@ def write_all(out: Path, results, ablation, kidnap, scale, trajectories, seeds, 
              "## Exploration", "", exploration_markdown(results),
              "## Targets", "", "| target | met | measured |", "|---|---|---|"]
     lines += [f"| {name} | {'yes' if ok else '**no**'} | {value} |" for name, ok, value in checks]
-    lines += ["", "## Figures", "",
+    lines += ["", "### Where the errors lie", "", anatomy_markdown(rows)]
+    lines += ["## Figures", "",
               "- Figure 3 (events, exp. 1-2: true against predicted event over the first samples of test "
               "fold 0, and event 1's output against its target): " + f"![]({Path(figures['figure3']).name})",
               "- Figure 4 (localisation, exp. 3-5: a line from each wrong test sample's true position to its "

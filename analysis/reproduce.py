@@ -49,6 +49,8 @@ class ExperimentResult:
     figure_data: dict          # what the figures of this experiment draw (trajectory 0, seed 0)
     warnings: list = dataclasses.field(default_factory=list)   # underdetermined fits, one line each
     exploration: list = dataclasses.field(default_factory=list)  # per trajectory (sim.exploration)
+    # [readout] -> where the test errors lie (analysis.error_anatomy), mean over trajectories
+    anatomy: dict = dataclasses.field(default_factory=dict)
 
     @property
     def train(self) -> np.ndarray:
@@ -248,13 +250,14 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
                     key: int = 0) -> ExperimentResult:
     from rcnav.sim.dataset import open_dataset, store_world
 
+    from .error_anatomy import anatomy, mean_anatomy
     from .event_metrics import mean_event_figures
 
     errors = {r: {k: [] for k in ("train", "test", "baseline_train", "baseline_test")} for r in READOUTS}
     no_event, dist, choices = [], [], {}
     detection = {r: {"hit_rate": [], "false_alarm_rate": [], "detected_fraction": [],
                      "false_alarms_per_traverse": []} for r in READOUTS}
-    figure, samples = {}, 0
+    figure, samples, anatomies = {}, 0, {r: [] for r in READOUTS}
     for t in range(trajectories):
         store = dataset_path(out, e.world, scale.steps(e), t)
         data, result = _train(store, e, seeds, arch, key, prediction_seeds=seeds)
@@ -286,6 +289,8 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
             known = classes >= 0
             d = np.linalg.norm(points[predicted[:, known]] - pose[None, known, :2], axis=-1)
             dist.append(float(d.mean()))
+        for name, pred in (("paper", result.paper_predicted), ("selected", predicted)):
+            anatomies[name].append(anatomy(classes, pred, None if reject else world.location_points))
         if t == 0:
             from rcnav import reservoir as R
             task = R.Task(data.n_classes, reject)
@@ -297,7 +302,8 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
         float(np.mean(no_event)) if no_event else None,
         {r: {k: float(np.mean(v)) for k, v in d.items() if v} for r, d in detection.items()} if no_event else {},
         float(np.mean(dist)) if dist else None,
-        {k: v / total for k, v in sorted(choices.items())}, figure)
+        {k: v / total for k, v in sorted(choices.items())}, figure,
+        anatomy={r: mean_anatomy(a) for r, a in anatomies.items()})
 
 
 def _decision_label(row: dict) -> str:

@@ -1,7 +1,8 @@
 """One experiment of the reproduction over several trajectory seeds: its datasets generated
 (C MuJoCo, in lockstep over the cores) and both readouts trained and tested on each, as
 ``rcnav reproduce`` does for every experiment; prints one table (test error per trajectory,
-mean and sd over trajectories, the memoryless baseline, exploration of each trajectory).
+mean and sd over trajectories, the memoryless baseline, where the errors lie, exploration of
+each trajectory).
 
     python bench/one_experiment.py --experiment 5 --trajectories 5 [--seeds 5] --out-dir /tmp/e5 [--out F.md]
 
@@ -64,6 +65,15 @@ def main() -> None:
         lines.append(f"| {label} | " + " | ".join(f"{100 * x:.1f} %" for x in test)
                      + f" | {100 * np.mean(test):.1f} ± {100 * np.std(test):.1f} % | {100 * memoryless:.1f} % | "
                      f"{100 * e.paper_test:.1f} % |")
+    lines += ["", "Where the errors lie (analysis.error_anatomy; mean over reservoirs and trajectories): slips = wrong "
+              "samples given the class of the sample before or after (a label change one sample early or late)", "",
+              "| readout | test error (out of fold) | slips (share of errors) | error without slips | "
+              "neighbouring point (share of errors) |", "|---|---:|---:|---:|---:|"]
+    for name, label in (("paper", "paper's"), ("selected", "selected")):
+        a = result.anatomy[name]
+        near = "" if a["neighbour_share"] is None else f"{100 * a['neighbour_share']:.1f} %"
+        lines.append(f"| {label} | {100 * a['error']:.1f} % | {100 * a['slip_share']:.1f} % | "
+                     f"{100 * a['error_without_slips']:.1f} % | {near} |")
     lines += ["", "| traj. | visited | per third | loitering | touches | effective locations |",
               "|---:|---:|---|---:|---:|---:|"]
     for t, x in enumerate(result.exploration):

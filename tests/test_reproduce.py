@@ -32,6 +32,19 @@ def test_every_file(run):
     assert len(tables["table1"]) == 5 and len(tables["ablation"]) == 3
 
 
+def test_the_error_anatomy_is_reported_and_adds_up(run):
+    """The report's 'where the errors lie': its slips and the rest add up to its error, which is
+    the out-of-fold error of Table 1's selected readout (equal but for pooling)."""
+    out, tables = run
+    assert "### Where the errors lie" in (out / "report.md").read_text()
+    for row in tables["table1"]:
+        for readout in ("paper", "selected"):
+            error, share, left = (row[f"{readout}_{k}"] for k in ("error", "slip_share", "error_without_slips"))
+            assert 0 <= share <= 1 and left == pytest.approx(error * (1 - share), abs=0.02)
+            assert (row[f"{readout}_neighbour_share"] is None) == (row["task"] == "events")
+        assert row["selected_error"] == pytest.approx(row["selected_test_error_mean"], abs=0.03)
+
+
 def test_figures_are_images(run):
     import matplotlib.image as mpimg
 
