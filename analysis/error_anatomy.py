@@ -30,6 +30,14 @@ def slips(truth: np.ndarray, predicted: np.ndarray) -> np.ndarray:
     return wrong & ((predicted == before) | (predicted == after))
 
 
+def event_slips(truth: np.ndarray, predicted: np.ndarray, n_events: int) -> np.ndarray:
+    """(n_events + 1,) slips summed over reservoirs by the event whose start or end they are at
+    (index 0 unused: a slip is at an event's boundary, so one of its classes is an event)."""
+    truth, predicted = np.asarray(truth), np.atleast_2d(predicted)
+    at = np.maximum(truth[None, :], predicted)[slips(truth, predicted)]
+    return np.bincount(at, minlength=n_events + 1)
+
+
 def neighbour_points(points: np.ndarray) -> np.ndarray:
     """(P, P) bool: point pairs within ``NEIGHBOUR_SPACINGS`` x the median nearest spacing."""
     points = np.asarray(points, np.float64)

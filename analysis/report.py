@@ -230,9 +230,9 @@ def anatomy_markdown(rows: list[dict]) -> str:
              "held it out; mean over reservoirs and trajectories): a *slip* is a wrong sample given the true "
              "class of the sample just before or after it, i.e. a label change (an event's start or end, the "
              "move to the next location point) one sample early or late. Which resampled sample carries a "
-             "change depends on where in its 100-step block the crossing fell, which the readings show only "
-             "through their block means and the noise. *Neighbouring point*: a wrong location that lies "
-             "within 1.25 x the points' median spacing of the true one.", "",
+             "change depends on where in its 100-step block the crossing fell (at 0.2 m/s a block is about 0.4 m "
+             "of travel), which the readings show only through their block means and the noise. *Neighbouring "
+             "point*: a wrong location that lies within 1.25 x the points' median spacing of the true one.", "",
              "| exp. | readout | test error | slips (share of errors) | error without slips | "
              "neighbouring point (share of errors) |", "|---:|---|---:|---:|---:|---:|"]
     for r in rows:
@@ -256,6 +256,9 @@ def anatomy_markdown(rows: list[dict]) -> str:
                      f"{_pct(r['paper_figure_test_error'])}, {100 * gap:.1f} points over; "
                      f"{_pct(r['selected_slip_share'])} of its wrong samples are slips and the error without "
                      f"them is {_pct(left)}: {timing}."
+                     + (" Its slips by event (summed over reservoirs and trajectories): "
+                        + ", ".join(f"E{k + 1} {n}" for k, n in enumerate(r["selected_slips_by_event"])) + "."
+                        if r.get("selected_slips_by_event") else "")
                      + (" The paper gives neither the event duration nor the sensor noise: in the same corridor "
                         "without noise the selected readout reads 1.1 % (bench/results/paper-rule-cpu2.md)."
                         if r["task"] == "events" else ""))

@@ -250,14 +250,14 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
                     key: int = 0) -> ExperimentResult:
     from rcnav.sim.dataset import open_dataset, store_world
 
-    from .error_anatomy import anatomy, mean_anatomy
+    from .error_anatomy import anatomy, event_slips, mean_anatomy
     from .event_metrics import mean_event_figures
 
     errors = {r: {k: [] for k in ("train", "test", "baseline_train", "baseline_test")} for r in READOUTS}
     no_event, dist, choices = [], [], {}
     detection = {r: {"hit_rate": [], "false_alarm_rate": [], "detected_fraction": [],
                      "false_alarms_per_traverse": []} for r in READOUTS}
-    figure, samples, anatomies = {}, 0, {r: [] for r in READOUTS}
+    figure, samples, anatomies, event_counts = {}, 0, {r: [] for r in READOUTS}, {}
     for t in range(trajectories):
         store = dataset_path(out, e.world, scale.steps(e), t)
         data, result = _train(store, e, seeds, arch, key, prediction_seeds=seeds)
@@ -291,6 +291,8 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
             dist.append(float(d.mean()))
         for name, pred in (("paper", result.paper_predicted), ("selected", predicted)):
             anatomies[name].append(anatomy(classes, pred, None if reject else world.location_points))
+            if reject:
+                event_counts[name] = event_counts.get(name, 0) + event_slips(classes, pred, data.n_classes - 1)
         if t == 0:
             from rcnav import reservoir as R
             task = R.Task(data.n_classes, reject)
@@ -303,7 +305,8 @@ def _run_experiment(out: Path, e: Experiment, scale: Scale, seeds: int, trajecto
         {r: {k: float(np.mean(v)) for k, v in d.items() if v} for r, d in detection.items()} if no_event else {},
         float(np.mean(dist)) if dist else None,
         {k: v / total for k, v in sorted(choices.items())}, figure,
-        anatomy={r: mean_anatomy(a) for r, a in anatomies.items()})
+        anatomy={r: {**mean_anatomy(a), "slips_by_event": [int(n) for n in event_counts[r][1:]] if r in event_counts
+                     else None} for r, a in anatomies.items()})
 
 
 def _decision_label(row: dict) -> str:

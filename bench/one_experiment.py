@@ -74,6 +74,10 @@ def main() -> None:
         near = "" if a["neighbour_share"] is None else f"{100 * a['neighbour_share']:.1f} %"
         lines.append(f"| {label} | {100 * a['error']:.1f} % | {100 * a['slip_share']:.1f} % | "
                      f"{100 * a['error_without_slips']:.1f} % | {near} |")
+    if e.task == "events":
+        counts = result.anatomy["selected"]["slips_by_event"]
+        lines += ["", "Slips of the selected readout by event (summed over reservoirs and trajectories): "
+                  + ", ".join(f"E{k + 1} {n}" for k, n in enumerate(counts))]
     lines += ["", "| traj. | visited | per third | loitering | touches | effective locations |",
               "|---:|---:|---|---:|---:|---:|"]
     for t, x in enumerate(result.exploration):

@@ -3,7 +3,7 @@
 
 import numpy as np
 
-from rcnav.analysis.error_anatomy import anatomy, neighbour_points, slips
+from rcnav.analysis.error_anatomy import anatomy, event_slips, neighbour_points, slips
 from rcnav.analysis.event_metrics import event_figures
 
 
@@ -13,6 +13,12 @@ def test_an_event_one_sample_late_is_two_slips_and_nothing_else():
     assert slips(truth, late)[0].tolist() == [False, False, True, False, False, True, False, False]
     a = anatomy(truth, late)
     assert a["error"] == 2 / 8 and a["slip_share"] == 1.0 and a["error_without_slips"] == 0.0
+
+
+def test_event_slips_are_counted_by_the_event_at_whose_boundary_they_are():
+    truth = np.array([0, 1, 1, 0, 0, 3, 3, 0])
+    pred = np.array([[0, 0, 1, 1, 0, 3, 3, 3], [0, 1, 1, 0, 3, 3, 3, 0]])
+    assert event_slips(truth, pred, 4).tolist() == [0, 2, 0, 2, 0]
 
 
 def test_a_false_alarm_away_from_any_event_and_a_missed_event_are_not_slips():

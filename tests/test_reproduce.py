@@ -42,6 +42,9 @@ def test_the_error_anatomy_is_reported_and_adds_up(run):
             error, share, left = (row[f"{readout}_{k}"] for k in ("error", "slip_share", "error_without_slips"))
             assert 0 <= share <= 1 and left == pytest.approx(error * (1 - share), abs=0.02)
             assert (row[f"{readout}_neighbour_share"] is None) == (row["task"] == "events")
+            assert (row[f"{readout}_slips_by_event"] is None) == (row["task"] != "events")
+            if row["task"] == "events":
+                assert len(row[f"{readout}_slips_by_event"]) == 4
         assert row["selected_error"] == pytest.approx(row["selected_test_error_mean"], abs=0.03)
 
 
