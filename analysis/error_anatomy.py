@@ -1,14 +1,16 @@
 """Where a readout's test errors lie: one-sample slips at label changes, and the rest.
 
-A wrong sample is a *slip* when the class it is given is the true class of the sample just
-before or just after it: a label change (an event's start or end, a move from one location
-point to the next) predicted one sample early or late. A resampled label changes at the
-block (100 control steps, ``sim.resample``) holding the majority of the steps after the
-crossing, so which sample carries the change depends on where in its block the crossing
-fell; the readings show that only through their block means and the sensor noise. The
-remaining errors are the ones timing cannot explain: missed events, false alarms away
-from any event, a wrong place. For localisation the report also gives the share of wrong
-samples that name a neighbouring point (the prediction one point off).
+A wrong sample is a *slip* when its labels are shifted by one sample there: the class it is
+given is the true class of the sample just before or after it, and its own true class is
+given to the sample just before or after it. A label change (an event's start or end, a move
+from one location point to the next) predicted one sample early or late makes one slip; an
+event missed as a whole makes none. A resampled label changes at the block (100 control
+steps, ``sim.resample``) holding the majority of the steps after the crossing, so which
+sample carries the change depends on where in its block the crossing fell; the readings show
+that only through their block means and the sensor noise. The remaining errors are the ones
+timing does not explain: missed events, false alarms away from any event, a wrong place. For
+localisation the share of wrong samples that name a neighbouring point (the prediction one
+point off) is given too.
 """
 
 from __future__ import annotations
@@ -18,16 +20,24 @@ import numpy as np
 NEIGHBOUR_SPACINGS = 1.25  # a neighbouring point lies within 1.25 x the points' median nearest spacing
 
 
+def _neighbours(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The values of the sample before and after along the last axis (the ends repeat)."""
+    return (np.concatenate([x[..., :1], x[..., :-1]], axis=-1),
+            np.concatenate([x[..., 1:], x[..., -1:]], axis=-1))
+
+
 def slips(truth: np.ndarray, predicted: np.ndarray) -> np.ndarray:
-    """(S, T) bool: wrong samples given the true class of the sample before or after.
+    """(S, T) bool: wrong samples whose labels are shifted by one sample (module docstring).
 
     ``truth`` (T,) holds the labels (< 0: no label; such samples are never slips);
     ``predicted`` (S, T) the classes given, one row per reservoir."""
     truth, predicted = np.asarray(truth), np.atleast_2d(predicted)
-    before = np.concatenate([truth[:1], truth[:-1]])
-    after = np.concatenate([truth[1:], truth[-1:]])
+    true_before, true_after = _neighbours(truth)
+    given_before, given_after = _neighbours(predicted)
     wrong = (predicted != truth) & (truth >= 0)
-    return wrong & ((predicted == before) | (predicted == after))
+    takes_a_neighbours = (predicted == true_before) | (predicted == true_after)
+    given_to_a_neighbour = (given_before == truth) | (given_after == truth)
+    return wrong & takes_a_neighbours & given_to_a_neighbour
 
 
 def event_slips(truth: np.ndarray, predicted: np.ndarray, n_events: int) -> np.ndarray:
@@ -57,13 +67,13 @@ def anatomy(truth: np.ndarray, predicted: np.ndarray, points: np.ndarray | None 
     wrong = (predicted != truth) & known
     slip = slips(truth, predicted)
     n_wrong = np.maximum(wrong.sum(axis=1), 1)
-    out = {"error": float(np.mean(wrong.sum(axis=1) / known.sum())),
+    out = {"out_of_fold_error": float(np.mean(wrong.sum(axis=1) / known.sum())),
            "slip_share": float(np.mean(slip.sum(axis=1) / n_wrong)),
            "error_without_slips": float(np.mean((wrong & ~slip).sum(axis=1) / known.sum()))}
     out["neighbour_share"] = None
     if points is not None:
         near = neighbour_points(points)
-        named = near[np.where(known, truth, 0)[None, :], np.maximum(predicted, 0)] & wrong & (predicted >= 0)
+        named = near[np.where(known, truth, 0)[None, :], predicted] & wrong     # classes given are >= 0
         out["neighbour_share"] = float(np.mean(named.sum(axis=1) / n_wrong))
     return out
 

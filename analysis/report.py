@@ -10,6 +10,7 @@ import numpy as np
 
 from rcnav.sim.exploration import tour_agreement
 
+from .error_anatomy import NEIGHBOUR_SPACINGS
 from .experiments import PAPER_TARGETS
 from .train import csv_text
 
@@ -227,12 +228,14 @@ def anatomy_markdown(rows: list[dict]) -> str:
     """Where the test errors lie (analysis.error_anatomy), and for each target the selected
     readout misses, by how much and what of it is timing."""
     lines = ["Where the test errors lie (cross-validated predictions, every sample scored by the fold that "
-             "held it out; mean over reservoirs and trajectories): a *slip* is a wrong sample given the true "
-             "class of the sample just before or after it, i.e. a label change (an event's start or end, the "
-             "move to the next location point) one sample early or late. Which resampled sample carries a "
-             "change depends on where in its 100-step block the crossing fell (at 0.2 m/s a block is about 0.4 m "
-             "of travel), which the readings show only through their block means and the noise. *Neighbouring "
-             "point*: a wrong location that lies within 1.25 x the points' median spacing of the true one.", "",
+             "held it out; mean over reservoirs and trajectories): a *slip* is a wrong sample whose labels are "
+             "shifted by one sample (it is given a neighbouring sample's true class, and its own class is given "
+             "to a neighbouring sample): a label change (an event's start or end, the move to the next location "
+             "point) one sample early or late; an event missed as a whole is no slip. Which resampled sample "
+             "carries a change depends on where in its block of control steps the crossing fell (at the "
+             "worlds' 0.2 m/s a block is about 0.4 m of travel), which the readings show only through their "
+             "block means and the noise. *Neighbouring point*: a wrong location within "
+             f"{NEIGHBOUR_SPACINGS:g} x the points' median spacing of the true one.", "",
              "| exp. | readout | test error | slips (share of errors) | error without slips | "
              "neighbouring point (share of errors) |", "|---:|---|---:|---:|---:|---:|"]
     for r in rows:
@@ -240,7 +243,7 @@ def anatomy_markdown(rows: list[dict]) -> str:
             if f"{readout}_slip_share" not in r:
                 continue
             near = r.get(f"{readout}_neighbour_share")
-            lines.append(f"| {r['experiment']} | {label} | {_pct(r[f'{readout}_error'])} | "
+            lines.append(f"| {r['experiment']} | {label} | {_pct(r[f'{readout}_out_of_fold_error'])} | "
                          f"{_pct(r[f'{readout}_slip_share'])} | {_pct(r[f'{readout}_error_without_slips'])} | "
                          f"{'' if near is None else _pct(near)} |")
     missed = [r for r in rows if "selected_slip_share" in r
@@ -250,7 +253,8 @@ def anatomy_markdown(rows: list[dict]) -> str:
     for r in missed:
         gap = r["selected_test_error_mean"] - r["paper_figure_test_error"]
         left = r["selected_error_without_slips"]
-        timing = ("what is left is below the paper's whole figure, so the gap lies in the timing of label changes"
+        timing = ("what is left is below the paper's figure, so the excess over it is no larger than the slips "
+                  "(the paper's figure has slips of its own, which it does not report)"
                   if left <= r["paper_figure_test_error"] else "what is left still exceeds the paper's figure")
         lines.append(f"- exp. {r['experiment']}: {_pct(r['selected_test_error_mean'])} against the paper's "
                      f"{_pct(r['paper_figure_test_error'])}, {100 * gap:.1f} points over; "
@@ -260,8 +264,9 @@ def anatomy_markdown(rows: list[dict]) -> str:
                         + ", ".join(f"E{k + 1} {n}" for k, n in enumerate(r["selected_slips_by_event"])) + "."
                         if r.get("selected_slips_by_event") else "")
                      + (" The paper gives neither the event duration nor the sensor noise: in the same corridor "
-                        "without noise the selected readout reads 1.1 % (bench/results/paper-rule-cpu2.md)."
-                        if r["task"] == "events" else ""))
+                        "without noise the selected readout reads 1.1 % (trajectory seed 0, 30 reservoirs: "
+                        "bench/results/paper-rule-cpu2.md)."
+                        if r["experiment"] == 1 else ""))
     return "\n".join(lines) + "\n"
 
 

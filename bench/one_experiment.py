@@ -66,13 +66,13 @@ def main() -> None:
                      + f" | {100 * np.mean(test):.1f} ± {100 * np.std(test):.1f} % | {100 * memoryless:.1f} % | "
                      f"{100 * e.paper_test:.1f} % |")
     lines += ["", "Where the errors lie (analysis.error_anatomy; mean over reservoirs and trajectories): slips = wrong "
-              "samples given the class of the sample before or after (a label change one sample early or late)", "",
+              "samples whose labels are shifted by one sample (a label change one sample early or late)", "",
               "| readout | test error (out of fold) | slips (share of errors) | error without slips | "
               "neighbouring point (share of errors) |", "|---|---:|---:|---:|---:|"]
     for name, label in (("paper", "paper's"), ("selected", "selected")):
         a = result.anatomy[name]
         near = "" if a["neighbour_share"] is None else f"{100 * a['neighbour_share']:.1f} %"
-        lines.append(f"| {label} | {100 * a['error']:.1f} % | {100 * a['slip_share']:.1f} % | "
+        lines.append(f"| {label} | {100 * a['out_of_fold_error']:.1f} % | {100 * a['slip_share']:.1f} % | "
                      f"{100 * a['error_without_slips']:.1f} % | {near} |")
     if e.task == "events":
         counts = result.anatomy["selected"]["slips_by_event"]

@@ -1,10 +1,9 @@
-"""Where the test errors lie (analysis.error_anatomy) and the event-level figures
-(analysis.event_metrics), against hand-counted sequences and a plain loop."""
+"""Where the test errors lie (analysis.error_anatomy), against hand-counted sequences and a
+plain loop."""
 
 import numpy as np
 
 from rcnav.analysis.error_anatomy import anatomy, event_slips, neighbour_points, slips
-from rcnav.analysis.event_metrics import event_figures
 
 
 def test_an_event_one_sample_late_is_two_slips_and_nothing_else():
@@ -12,23 +11,26 @@ def test_an_event_one_sample_late_is_two_slips_and_nothing_else():
     late = np.array([0, 0, 0, 1, 1, 1, 0, 0])   # start and end one sample late
     assert slips(truth, late)[0].tolist() == [False, False, True, False, False, True, False, False]
     a = anatomy(truth, late)
-    assert a["error"] == 2 / 8 and a["slip_share"] == 1.0 and a["error_without_slips"] == 0.0
+    assert a["out_of_fold_error"] == 2 / 8 and a["slip_share"] == 1.0 and a["error_without_slips"] == 0.0
+
+
+def test_a_location_change_one_sample_early_is_a_slip():
+    truth = np.array([3, 3, 3, 7, 7, 7])
+    early = np.array([3, 3, 7, 7, 7, 7])
+    assert slips(truth, early)[0].tolist() == [False, False, True, False, False, False]
 
 
 def test_event_slips_are_counted_by_the_event_at_whose_boundary_they_are():
-    truth = np.array([0, 1, 1, 0, 0, 3, 3, 0])
-    pred = np.array([[0, 0, 1, 1, 0, 3, 3, 3], [0, 1, 1, 0, 3, 3, 3, 0]])
+    truth = np.array([0, 1, 1, 0, 0, 3, 3, 0, 0])
+    pred = np.array([[0, 0, 1, 1, 0, 3, 3, 3, 0], [0, 1, 1, 0, 3, 3, 3, 0, 0]])
     assert event_slips(truth, pred, 4).tolist() == [0, 2, 0, 2, 0]
 
 
-def test_a_false_alarm_away_from_any_event_and_a_missed_event_are_not_slips():
-    truth = np.array([0, 0, 0, 0, 2, 2, 0, 0, 0, 0])
-    pred = np.array([0, 1, 0, 0, 0, 0, 0, 0, 0, 0])   # a false alarm at 1, event 2 missed at 4-5
-    s = slips(truth, pred)[0]
-    # 4: truth 2, given 0 = the class of sample 3: a slip; 5: given 0 = the class of sample 6: a slip too,
-    # although the event is missed as a whole; the false alarm at 1 is not
-    assert s.tolist() == [False, False, False, False, True, True, False, False, False, False]
-    assert anatomy(truth, pred)["error_without_slips"] == 1 / 10
+def test_a_missed_event_and_a_false_alarm_away_from_any_event_are_not_slips():
+    truth = np.array([0, 0, 0, 0, 2, 2, 2, 0, 0, 0])
+    pred = np.array([0, 1, 0, 0, 0, 0, 0, 0, 0, 0])   # a false alarm at 1, event 2 missed at 4-6
+    assert not slips(truth, pred).any()
+    assert anatomy(truth, pred)["error_without_slips"] == 4 / 10
 
 
 def test_anatomy_equals_a_plain_loop_on_random_sequences():
@@ -45,8 +47,8 @@ def test_anatomy_equals_a_plain_loop_on_random_sequences():
             if truth[t] < 0 or row[t] == truth[t]:
                 continue
             wrong += 1
-            neighbours = {truth[max(t - 1, 0)], truth[min(t + 1, n - 1)]}
-            if row[t] in neighbours:
+            lo, hi = max(t - 1, 0), min(t + 1, n - 1)
+            if row[t] in (truth[lo], truth[hi]) and truth[t] in (row[lo], row[hi]):
                 slip += 1
             else:
                 rest += 1
@@ -57,7 +59,7 @@ def test_anatomy_equals_a_plain_loop_on_random_sequences():
         left.append(rest / known)
         named.append(nb / max(wrong, 1))
     a = anatomy(truth, pred, points)
-    assert np.isclose(a["error"], np.mean(err)) and np.isclose(a["slip_share"], np.mean(share))
+    assert np.isclose(a["out_of_fold_error"], np.mean(err)) and np.isclose(a["slip_share"], np.mean(share))
     assert np.isclose(a["error_without_slips"], np.mean(left)) and np.isclose(a["neighbour_share"], np.mean(named))
 
 
@@ -67,11 +69,3 @@ def test_neighbours_of_a_grid_are_its_four_adjacent_points():
     near = neighbour_points(points)
     assert near[4].sum() == 4 and near[0].tolist() == [False, True, False, True] + [False] * 5
     assert not near.diagonal().any()
-
-
-def test_event_figures_count_detections_false_alarms_and_traverses():
-    truth = np.array([0, 2, 2, 0, 0, 0, 1, 1, 0, 0, 4, 4, 0])
-    pred = np.array([0, 0, 0, 2, 0, 3, 0, 0, 0, 0, 4, 0, 0])
-    f = event_figures(truth, pred)
-    # event 2 detected one sample after its run, event 1 missed, event 4 detected; the 3 is a false alarm
-    assert f == {"events": 3, "detected": 2, "false_alarms": 1, "traverses": 2}

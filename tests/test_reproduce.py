@@ -33,19 +33,20 @@ def test_every_file(run):
 
 
 def test_the_error_anatomy_is_reported_and_adds_up(run):
-    """The report's 'where the errors lie': its slips and the rest add up to its error, which is
-    the out-of-fold error of Table 1's selected readout (equal but for pooling)."""
+    """The report's 'where the errors lie': its out-of-fold error is Table 1's test error (the same
+    cross-validated predictions), and slips and the rest split it."""
     out, tables = run
     assert "### Where the errors lie" in (out / "report.md").read_text()
     for row in tables["table1"]:
         for readout in ("paper", "selected"):
-            error, share, left = (row[f"{readout}_{k}"] for k in ("error", "slip_share", "error_without_slips"))
-            assert 0 <= share <= 1 and left == pytest.approx(error * (1 - share), abs=0.02)
+            error, share, left = (row[f"{readout}_{k}"] for k in ("out_of_fold_error", "slip_share",
+                                                                  "error_without_slips"))
+            assert error == pytest.approx(row[f"{readout}_test_error_mean"], abs=1e-12)
+            assert 0 <= share <= 1 and 0 <= left <= error
             assert (row[f"{readout}_neighbour_share"] is None) == (row["task"] == "events")
             assert (row[f"{readout}_slips_by_event"] is None) == (row["task"] != "events")
             if row["task"] == "events":
                 assert len(row[f"{readout}_slips_by_event"]) == 4
-        assert row["selected_error"] == pytest.approx(row["selected_test_error_mean"], abs=0.03)
 
 
 def test_figures_are_images(run):
