@@ -65,15 +65,8 @@ def main() -> None:
         lines.append(f"| {label} | " + " | ".join(f"{100 * x:.1f} %" for x in test)
                      + f" | {100 * np.mean(test):.1f} ± {100 * np.std(test):.1f} % | {100 * memoryless:.1f} % | "
                      f"{100 * e.paper_test:.1f} % |")
-    lines += ["", "Where the errors lie (analysis.error_anatomy; mean over reservoirs and trajectories): slips = wrong "
-              "samples whose labels are shifted by one sample (a label change one sample early or late)", "",
-              "| readout | test error (out of fold) | slips (share of errors) | error without slips | "
-              "neighbouring point (share of errors) |", "|---|---:|---:|---:|---:|"]
-    for name, label in (("paper", "paper's"), ("selected", "selected")):
-        a = result.anatomy[name]
-        near = "" if a["neighbour_share"] is None else f"{100 * a['neighbour_share']:.1f} %"
-        lines.append(f"| {label} | {100 * a['out_of_fold_error']:.1f} % | {100 * a['slip_share']:.1f} % | "
-                     f"{100 * a['error_without_slips']:.1f} % | {near} |")
+    from rcnav.analysis.report import anatomy_markdown, table1_rows
+    lines += [""] + anatomy_markdown(table1_rows([result])).rstrip().split("\n")   # the report's own table
     if e.task == "events":
         counts = result.anatomy["selected"]["slips_by_event"]
         lines += ["", "Slips of the selected readout by event (summed over reservoirs and trajectories): "
