@@ -71,7 +71,7 @@ class TrainConfig:
     bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
     ridge: tuple[float, ...] | None = None   # paper: the grid (default 0); nested: the candidates
     chunk: int | None = None             # samples harvested at once (None: 4096 paper, 16384 nested)
-    seeds_at_once: int | None = None     # nested: reservoirs computed together (None: all)
+    seeds_at_once: int | None = None     # nested: reservoirs computed together (None: all, or what fits a GPU)
     readout: Readout = "nested"
     inner_folds: int = 5                 # nested: inner folds per outer fold, at least
     washout: int = 5                     # nested: samples after each sub-block boundary left out

@@ -44,6 +44,7 @@ import numpy as np
 
 from .chunks import CHUNK, block_samples, padded_rows
 from .config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
+from .memory import device_budget, fitting_group
 from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
 from .network import Reservoir, harvest
 from .readout import (FoldStatistics, Task, block_confusion, block_statistics, fisher_values, solve_readout,
@@ -409,10 +410,14 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
         call (memory grows with T x neurons per reservoir in flight); a longer one in three
         passes over chunks of that size (``nested_chunked``: memory bounded by the chunk).
       progress: called with a number of samples as the work proceeds (the calls add up to T).
-      seeds_at_once: reservoirs computed together (None: all), split over at most that many
-        devices; fewer bound the memory of large reservoirs (each one's sums and fits grow as
-        neurons^2) at the cost of parallelism. Each reservoir's arithmetic is its own, so the
-        results do not depend on it.
+      seeds_at_once: reservoirs computed together, split over at most that many devices;
+        fewer bound the memory of large reservoirs (each one's sums and fits grow as
+        neurons^2) at the cost of parallelism. None: all of them, or on a device that states
+        its memory limit (a GPU) as many as fit it (``memory.fitting_group``; a sequence
+        longer than ``chunk``: all). Each reservoir's arithmetic is its own: where the seeds
+        are looped over (a CPU) the results do not depend on the groups; vmapped (an
+        accelerator), a batch of another size may round the float32 harvest differently in
+        its last bits (the same device and memory give the same groups, so the same bits).
     """
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
@@ -426,16 +431,35 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     points, rows, own, res_candidates = _expand(grid, readout)
     n_seeds = reservoirs.w_unit.shape[0]
     vectorize = default_vectorize() if vectorize is None else vectorize
-    group = n_seeds if seeds_at_once is None else min(seeds_at_once, n_seeds)
+    in_memory = len(classes) <= chunk
+
+    def args():                     # under x64: the classes are int64
+        return points, jnp.asarray(inputs), jnp.asarray(classes), resets_of(len(classes), starts)
+
+    def group_of(first: int, size: int):
+        mesh = seed_mesh(size)      # a group never padded beyond its size
+        return mesh, *shard_seeds(jax.tree.map(lambda x: x[first:first + size], reservoirs), mesh)
+
+    group, compiled = n_seeds if seeds_at_once is None else min(seeds_at_once, n_seeds), None
+    budget = device_budget() if seeds_at_once is None and in_memory else None
+    if budget is not None:          # as many reservoirs at once as the device's memory holds
+
+        def compile_for(size: int):
+            mesh, part, _ = group_of(0, size)
+            with jax.enable_x64(True):
+                return _program(mesh, layout, task, readout, vectorize).lower(part, *args()).compile()
+
+        group, compiled = fitting_group(compile_for, n_seeds, budget,
+                                        f"neurons = {reservoirs.w_unit.shape[-1]} on {len(classes)} samples")
     outs = []
     for first in range(0, n_seeds, group):
-        mesh = seed_mesh(min(group, n_seeds - first))      # a group never padded beyond its size
-        part, n_part = shard_seeds(jax.tree.map(lambda x: x[first:first + group], reservoirs), mesh)
+        size = min(group, n_seeds - first)
+        mesh, part, n_part = group_of(first, size)
         with jax.enable_x64(True):
-            if len(classes) <= chunk:
-                program = _program(mesh, layout, task, readout, vectorize)
-                out = program(part, points, jnp.asarray(inputs), jnp.asarray(classes),
-                              resets_of(len(classes), starts))
+            if in_memory:
+                program = compiled if compiled is not None and size == group else \
+                    _program(mesh, layout, task, readout, vectorize)
+                out = program(part, *args())
                 if progress:
                     progress(len(classes) * n_part / n_seeds)
             else:
