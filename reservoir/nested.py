@@ -44,8 +44,8 @@ import numpy as np
 
 from .chunks import CHUNK, block_samples, padded_rows
 from .config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
-from .memory import device_budget, fitting_group
 from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
+from .memory import device_budget, fitting_group
 from .network import Reservoir, harvest
 from .readout import (FoldStatistics, Task, block_confusion, block_statistics, fisher_values, solve_readout,
                       warn_underdetermined)
