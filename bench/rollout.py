@@ -11,7 +11,7 @@ writers early and would count the device's idle wait as streaming), and the time
 last chunk's writes take after it is given separately. Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
-                            [--steps 500] [--stream-batch 4096] [--stream-chunk 10000]
+                            [--steps 500] [--movers geoms mocap] [--stream-batch 4096] [--stream-chunk 10000]
                             [--stream-chunks 5] [--out bench/results/rollout-<card>.md]
 """
 
@@ -26,6 +26,7 @@ import time
 
 import jax
 
+from rcnav import mjcf
 from rcnav.sim.backend_c import rollout_c
 from rcnav.sim.backend_mjx import MjxRollout
 from rcnav.sim.config import RolloutConfig
@@ -77,10 +78,11 @@ def time_chunks(runner: MjxRollout, steps: int) -> tuple[float, float, object]:
     return best, compile_s, first
 
 
-def mjx_rate(world, steps: int, batch: int) -> tuple[float, float]:
-    """(env-steps/s, compile s) of MJX on ``world`` at ``batch``, chunks of ``steps``."""
+def mjx_rate(world, steps: int, batch: int, movers: str = "geoms") -> tuple[float, float]:
+    """(env-steps/s, compile s) of MJX on ``world`` at ``batch``, chunks of ``steps``,
+    targets and obstacles modelled as ``movers`` (``backend_mjx.mjx_model``)."""
     config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
-    best, compile_s, _ = time_chunks(MjxRollout(world, config, batch), steps)
+    best, compile_s, _ = time_chunks(MjxRollout(world, config, batch, movers), steps)
     return batch * steps / best, compile_s
 
 
@@ -117,6 +119,9 @@ def main() -> None:
     parser.add_argument("--worlds", nargs="*", default=["maze64", "maze64_moving"])
     parser.add_argument("--batches", nargs="*", type=int, default=[1, 256, 4096, 16384, 65536])
     parser.add_argument("--steps", type=int, default=500, help="steps per MJX measurement")
+    parser.add_argument("--movers", nargs="*", default=["geoms"], choices=mjcf.MOVERS,
+                        help="targets and obstacles as world geoms (rcnav's MJX backend) and/or "
+                             "as MJX's mocap bodies: one row each")
     parser.add_argument("--cpu-steps", type=int, default=5000, help="steps per C rollout (x1000)")
     parser.add_argument("--stream-batch", type=int, nargs="*", default=[4096],
                         help="batch sizes of the streaming rows (none: skip them)")
@@ -137,9 +142,10 @@ def main() -> None:
         rows.append((name, f"C MuJoCo, {cores} processes", cores, c, None, 1.0))
         print(rows[-1], flush=True)
         for batch in args.batches:
-            rate, compile_s = mjx_rate(world, args.steps, batch)
-            rows.append((name, f"MJX ({device})", batch, rate, compile_s, rate / c))
-            print(rows[-1], flush=True)
+            for movers in args.movers:
+                rate, compile_s = mjx_rate(world, args.steps, batch, movers)
+                rows.append((name, f"MJX ({device}), movers as {movers}", batch, rate, compile_s, rate / c))
+                print(rows[-1], flush=True)
         for batch in args.stream_batch:
             raw, compile_s = mjx_rate(world, args.stream_chunk, batch)
             rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, raw", batch, raw, compile_s, raw / c))

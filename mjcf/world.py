@@ -3,7 +3,9 @@
 Wall cells are merged into few boxes with dm_control's maze covering, since MJX's
 cost grows with rays x geoms and with candidate contact pairs. Targets and
 dynamic obstacles are mocap bodies; a hidden one waits below the floor
-(``constants.HIDDEN_Z``), out of reach of rays and contacts.
+(``constants.HIDDEN_Z``), out of reach of rays and contacts. The MJX backend compiles
+them as geoms of the world body instead (``movers="geoms"``, placed through the model's
+``geom_pos``): the same geoms with the same ids, without the bodies.
 """
 
 from __future__ import annotations
@@ -28,12 +30,26 @@ from .spec import WALL, SpecError, WorldSpec
 MJX_MAX_GEOM_PAIRS = 4
 MJX_MAX_CONTACT_POINTS = 4
 
+MOVERS = ("mocap", "geoms")    # how targets and dynamic obstacles are modelled (build_mjcf)
 
-def build_mjcf(spec: WorldSpec, rangefinders: bool = True) -> mjcf.RootElement:
+
+def build_mjcf(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap") -> mjcf.RootElement:
     """Composes the world and the robot into one MJCF model.
 
     ``rangefinders``: the robot's 17 rangefinder sensors (see ``compile_model``).
+    ``movers``: targets and dynamic obstacles as ``"mocap"`` bodies, each with one geom at
+    its origin (the exported MJCF, the C backend, the renderer), or as those ``"geoms"``
+    on the world body (``sim.backend_mjx``). Geom ids and properties are the same in both.
     """
+    if movers not in MOVERS:
+        raise ValueError(f"movers = {movers!r}: must be one of {MOVERS}")
+
+    def mover(name, pos, **geom):
+        if movers == "geoms":
+            root.worldbody.add("geom", name=name, pos=pos, **geom)
+        else:
+            root.worldbody.add("body", name=name, mocap=True, pos=pos).add("geom", name=name, **geom)
+
     root = mjcf.RootElement(model=spec.name)
     root.compiler.angle = "radian"
     root.option.timestep = spec.timestep
@@ -63,14 +79,12 @@ def build_mjcf(spec: WorldSpec, rangefinders: bool = True) -> mjcf.RootElement:
                            contype=C.WORLD_CONTYPE, conaffinity=C.WORLD_CONAFFINITY)
     h = spec.targets.half_size
     for i, (x, y) in enumerate(spec.target_points):
-        body = root.worldbody.add("body", name=C.target_body(i), mocap=True, pos=(x, y, h))
-        body.add("geom", type="box", size=(h, h, h), rgba=C.RGBA[C.CLASS_TARGET],
-                 group=C.GROUP_TARGET, contype=0, conaffinity=0)
+        mover(C.target_body(i), (x, y, h), type="box", size=(h, h, h), rgba=C.RGBA[C.CLASS_TARGET],
+              group=C.GROUP_TARGET, contype=0, conaffinity=0)
     for i, o in enumerate(spec.obstacles):
         z = C.OBSTACLE_HALF_HEIGHT
-        body = root.worldbody.add("body", name=C.obstacle_body(i), mocap=True, pos=(*o.p0, z))
-        body.add("geom", type="box", size=(*o.half_size, z), rgba=C.RGBA[C.CLASS_OBSTACLE],
-                 group=C.GROUP_OBSTACLE, contype=C.WORLD_CONTYPE, conaffinity=C.WORLD_CONAFFINITY)
+        mover(C.obstacle_body(i), (*o.p0, z), type="box", size=(*o.half_size, z), rgba=C.RGBA[C.CLASS_OBSTACLE],
+              group=C.GROUP_OBSTACLE, contype=C.WORLD_CONTYPE, conaffinity=C.WORLD_CONAFFINITY)
     for i, (x, y) in enumerate(spec.location_points):
         root.worldbody.add("site", name=f"location_{i:02d}", type="box", pos=(x, y, 0.001),
                            size=(0.03, 0.03, 0.001), rgba=(0.1, 0.6, 0.1, 1), group=C.GROUP_MARKER)
@@ -97,14 +111,14 @@ def wall_boxes(spec: WorldSpec) -> list[tuple[float, float, float, float]]:
     return boxes
 
 
-def compile_model(spec: WorldSpec, rangefinders: bool = True) -> mujoco.MjModel:
-    """Compiles the world's MJCF into an ``MjModel``.
+def compile_model(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap") -> mujoco.MjModel:
+    """Compiles the world's MJCF into an ``MjModel`` (arguments: ``build_mjcf``).
 
     The simulators compile it without the rangefinder sensors (``sim.world.make_world``):
     both backends read distance and hit geom from one own ray pass per step, and the
     sensors would cast every ray a second time (in MJX that was 20 % of a step).
     """
-    root = build_mjcf(spec, rangefinders)
+    root = build_mjcf(spec, rangefinders, movers)
     try:
         return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
     except ValueError as exc:      # MuJoCo's compiler: the first line names the element
@@ -129,7 +143,20 @@ class ModelIds:
     wheel_act: np.ndarray       # (2,) actuator ids, left then right
     target_mocap: np.ndarray    # (n_targets,) mocap ids
     obstacle_mocap: np.ndarray  # (n_obstacles,) mocap ids
+    mocap_geom: np.ndarray      # (nmocap,) the geom of each mocap body, by mocap id
     geom_class: np.ndarray      # (ngeom,) object class of each geom (constants.CLASS_*)
+
+
+def mocap_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """The geom of each mocap body, by mocap id: each is the body's only geom, at its origin
+    and unrotated, so the geom's world position is the body's ``mocap_pos``."""
+    out = np.zeros(model.nmocap, np.int32)
+    for b in np.nonzero(model.body_mocapid >= 0)[0]:
+        g = model.body_geomadr[b]
+        if model.body_geomnum[b] != 1 or np.any(model.geom_pos[g] != 0) or np.any(model.geom_quat[g] != (1, 0, 0, 0)):
+            raise ValueError(f"mocap body {model.body(b).name!r}: needs exactly one geom at its origin, unrotated")
+        out[model.body_mocapid[b]] = g
+    return out
 
 
 def model_ids(model: mujoco.MjModel) -> ModelIds:
@@ -171,5 +198,6 @@ def model_ids(model: mujoco.MjModel) -> ModelIds:
         wheel_act=np.array(wheels, np.int32),
         target_mocap=mocaps(C.target_body),
         obstacle_mocap=mocaps(C.obstacle_body),
+        mocap_geom=mocap_geoms(model),
         geom_class=geom_class,
     )

@@ -23,7 +23,10 @@ from typing import Iterator
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
+
+from rcnav import mjcf
 
 from . import agent as A
 from .carry import CARRY_FIELDS, BatchChunk, from_carry, to_carry
@@ -66,12 +69,48 @@ def batch_sharding(batch: int):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
+def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
+    """The model MJX steps for ``world``: its own (``movers="mocap"``: MJX's mocap bodies),
+    or its targets and dynamic obstacles as geoms of the world body (``"geoms"``, the
+    default), placed each step through the robot's own copy of ``geom_pos``.
+
+    With mocap bodies MJX's kinematics writes their poses into the body poses with
+    scatters (``xpos.at[body_mocapid >= 0].set``) and sums the extra bodies' subtrees
+    (centre of mass, composite inertia, bias forces) with more: on a GPU, in their
+    deterministic form, most of a moving world's step. As world geoms the model has the
+    static world's three bodies; its geoms, their ids and properties are the world
+    model's (checked here), and each mover geom sits where its mocap body's ``mocap_pos``
+    puts it (``model_ids.mocap_geom``: one geom at the body's origin, unrotated)."""
+    if movers not in mjcf.MOVERS:
+        raise ValueError(f"movers = {movers!r}: must be one of {mjcf.MOVERS}")
+    if movers == "mocap" or world.model.nmocap == 0:
+        return world.model
+    model = mjcf.compile_model(world.spec, rangefinders=False, movers="geoms")
+    own = world.model
+    same = model.ngeom == own.ngeom and all(
+        np.array_equal(getattr(model, f), getattr(own, f))
+        for f in ("geom_type", "geom_size", "geom_group", "geom_contype", "geom_conaffinity", "geom_rgba",
+                  "geom_friction", "geom_solref", "geom_solimp", "geom_condim", "geom_matid"))
+    same &= model.opt.timestep == own.opt.timestep and model.opt.integrator == own.opt.integrator
+    if not same or model.nmocap or model.nbody != own.nbody - own.nmocap:
+        raise ValueError(f"world {world.spec.name!r}: its movers as geoms do not match its model's geoms")
+    model.opt.disableflags, model.opt.enableflags = own.opt.disableflags, own.opt.enableflags  # as set on it
+    return model
+
+
 class MjxPhysics(Physics):
     """The MJX side of ``step.control_step``: pure functions of an ``mjx.Data``; the model and
-    the start state are the chunk program's (traced) arguments."""
+    the start state are the chunk program's (traced) arguments.
 
-    def __init__(self, mjx, ids, m, start, ray_pass):
+    ``movers`` (``mjx_model``): ``"geoms"``: ``data.mocap_pos`` keeps the world model's
+    mocap poses (the carry is the C backend's), the rays see them through ``geom_xpos``
+    written directly (the rays never see the robot's own geoms, so its kinematics waits
+    for the physics step), and the step's model has them in ``geom_pos``. ``"mocap"``:
+    MJX's own way, a kinematics pass after placing them, the reference of the tests."""
+
+    def __init__(self, mjx, ids, m, start, ray_pass, movers: str = "geoms"):
         self.mjx, self.ids, self.m, self.start, self.ray_pass = mjx, ids, m, start, ray_pass
+        self.movers = movers
 
     def restart(self, data, state, ok):
         return jax.tree.map(lambda now, fresh: jnp.where(ok, now, fresh), (data, state), self.start)
@@ -85,7 +124,10 @@ class MjxPhysics(Physics):
             mocap = put(mocap, self.ids.target_mocap, target_mocap)
         if len(self.ids.obstacle_mocap):
             mocap = put(mocap, self.ids.obstacle_mocap, obstacle_mocap)
-        return self.mjx.kinematics(self.m, data.replace(mocap_pos=mocap))
+        data = data.replace(mocap_pos=mocap)
+        if self.movers == "mocap":
+            return self.mjx.kinematics(self.m, data)
+        return data.replace(geom_xpos=put(data.geom_xpos, self.ids.mocap_geom, mocap))
 
     def cast(self, data, origin, directions):
         return self.ray_pass(self.m, data, origin, directions)
@@ -93,20 +135,23 @@ class MjxPhysics(Physics):
     def advance(self, data, base_velocity, wheels):
         data = data.replace(qvel=put(data.qvel, self.ids.dof_adr, base_velocity),
                             ctrl=put(data.ctrl, self.ids.wheel_act, wheels))
-        return self.mjx.step(self.m, data)
+        m = self.m
+        if self.movers == "geoms" and len(self.ids.mocap_geom):
+            m = m.replace(geom_pos=put(m.geom_pos, self.ids.mocap_geom, data.mocap_pos))
+        return self.mjx.step(m, data)
 
 
 class MjxRollout:
     """Compiled chunk function of one world, config and batch size."""
 
-    def __init__(self, world: SimWorld, config: RolloutConfig, batch: int):
+    def __init__(self, world: SimWorld, config: RolloutConfig, batch: int, movers: str = "geoms"):
         self.mjx = mjx = load_mjx()
-        self.world, self.config, self.batch = world, config, batch
+        self.world, self.config, self.batch, self.movers = world, config, batch, movers
         p = world.params
         if not config.noise:
             p = p._replace(noise_sigma=np.float32(0.0))
         self.params = jax.tree.map(jnp.asarray, p)
-        self.model = mjx.put_model(world.model)
+        self.model = mjx.put_model(mjx_model(world, movers))
         self.n_obstacles = p.obstacle_p0.shape[0]
         # the batch axis is split over every visible device (when it divides evenly): the
         # elements never interact, so XLA partitions the vmapped chunk without communication
@@ -143,9 +188,16 @@ class MjxRollout:
                                      for b in range(self.batch)]
         qpos = jnp.asarray(qpos)
 
+        model = self.world.model
+        mocap = dict(mocap_pos=model.body_pos[model.body_mocapid >= 0].astype(np.float32),
+                     mocap_quat=model.body_quat[model.body_mocapid >= 0].astype(np.float32))
+        order = np.argsort(model.body_mocapid[model.body_mocapid >= 0])      # by mocap id
+        mocap = {k: jnp.asarray(v[order]) for k, v in mocap.items()}
+
         @jax.jit           # eager, mjx.forward would dispatch (and compile) op by op: tens of seconds
         def start(m, qpos):
-            forward = lambda q: mjx.forward(m, mjx.make_data(m).replace(qpos=q))   # noqa: E731
+            # the world model's mocap poses in every model (MJX's kinematics reads them only with "mocap")
+            forward = lambda q: mjx.forward(m, mjx.make_data(m).replace(qpos=q, **mocap))   # noqa: E731
             return jax.vmap(forward)(qpos) if self.per_element else forward(qpos)
 
         return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[..., ids.qpos_adr[:2]])
@@ -177,7 +229,7 @@ class MjxRollout:
         return self._spread((data, state))
 
     def _step(self, m, p, start, carry, inputs):
-        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass)
+        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass, self.movers)
         data, state, record, reset = control_step(jnp, sim, p, self.config.controller, self.points, *carry,
                                                   StepInputs(*inputs))
         return (data, state), (record, reset)

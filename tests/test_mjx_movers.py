@@ -1,0 +1,105 @@
+"""MJX's movers (targets, dynamic obstacles) as geoms of the world body (``backend_mjx.
+mjx_model``, the default) against MJX's own mocap bodies: the same rollouts to the bit,
+contacts with the obstacles included, and a moving world's step without the scatters
+its mocap bodies cost (``tests/test_mjx_equals_c.py`` checks both against C MuJoCo)."""
+
+import re
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from rcnav.mjcf import compile_model, model_ids
+from rcnav.mjcf.world import mocap_geoms
+from rcnav.sim.backend_mjx import MjxRollout, mjx_model
+from rcnav.sim.config import RolloutConfig
+
+pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
+
+STEPS = 1000
+# open loop: straight ahead for 200 steps, then a turn, so robots from random starts run
+# into walls and (in maze64_moving, seed 3) into a patrolling box
+STEERING = np.where(np.arange(STEPS) % 250 < 200, 0.0, 2.0).astype(np.float32)
+
+
+def run(world, movers: str, steering):
+    config = RolloutConfig(world=world.spec.name, steps=STEPS, chunk_steps=STEPS // 2, seed=3, start="random")
+    runner = MjxRollout(world, config, 8, movers=movers)
+    carry, out = runner.initial_carry(), []
+    for start in (0, STEPS // 2):
+        part = None if steering is None else steering[start:start + STEPS // 2]
+        carry, (full, _, resets) = runner.run_chunk(carry, start, STEPS // 2, full_rate=True, steering=part)
+        out.append((jax.device_get(full), np.asarray(resets)))
+    return out, runner.carry_to_host(carry)
+
+
+@pytest.mark.parametrize("name, steering", [("maze64_moving", STEERING), ("corridor", None),
+                                            ("corridor_blink", STEERING)])
+def test_geoms_equal_mocap_bodies_to_the_bit(worlds, name, steering):
+    world = worlds(name)
+    (chunks_m, carry_m), (chunks_g, carry_g) = run(world, "mocap", steering), run(world, "geoms", steering)
+    for (full_m, resets_m), (full_g, resets_g) in zip(chunks_m, chunks_g):
+        np.testing.assert_array_equal(resets_m, resets_g)
+        for key in full_m:
+            np.testing.assert_array_equal(full_m[key], full_g[key], err_msg=key)
+    for a, b in zip(carry_m, carry_g):
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    if name == "maze64_moving":       # the comparison covers contacts with the moving boxes
+        touching = np.concatenate([full["contact"] for full, _ in chunks_m], axis=1).sum(-1) > 0
+        obstacles = np.concatenate([full["obstacles"] for full, _ in chunks_m], axis=1)
+        pose = np.concatenate([full["pose"] for full, _ in chunks_m], axis=1)
+        gap = np.linalg.norm(obstacles[..., :2] - pose[..., None, :2], axis=-1)
+        assert (touching & ((gap < 0.25) & (obstacles[..., 2] > 0)).any(-1)).sum() > 50
+
+
+def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
+    world = worlds("maze64_moving")
+    model = mjx_model(world)
+    assert model.nmocap == 0 and model.nbody == worlds("maze64").model.nbody == 3
+    np.testing.assert_array_equal(model.geom_type, world.model.geom_type)
+    np.testing.assert_array_equal(model.geom_size, world.model.geom_size)
+    movers = world.ids.mocap_geom
+    assert len(movers) == world.model.nmocap == 11
+    np.testing.assert_array_equal(model.geom_bodyid[movers], 0)
+    # each mover geom starts where its mocap body starts
+    order = np.argsort(world.model.body_mocapid[world.model.body_mocapid >= 0])
+    np.testing.assert_array_equal(model.geom_pos[movers], world.model.body_pos[world.model.body_mocapid >= 0][order])
+    assert mjx_model(worlds("maze64")) is worlds("maze64").model      # nothing moves: the world's own
+    with pytest.raises(ValueError, match="movers = 'bodies'"):
+        mjx_model(world, "bodies")
+
+
+def test_disabled_flags_carry_over(worlds):
+    import copy
+    import dataclasses
+    world = worlds("maze64_moving")
+    model = copy.copy(world.model)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert mjx_model(dataclasses.replace(world, model=model)).opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+
+
+def test_mocap_geoms_refuse_a_geom_off_the_body_origin(worlds):
+    spec = mujoco.MjSpec.from_string(
+        '<mujoco><worldbody><body name="box" mocap="true" pos="1 1 0">'
+        '<geom type="box" size=".1 .1 .1" pos=".05 0 0"/></body></worldbody></mujoco>')
+    with pytest.raises(ValueError, match="mocap body 'box': needs exactly one geom at its origin"):
+        mocap_geoms(spec.compile())
+    ids = model_ids(compile_model(worlds("maze64_moving").spec, rangefinders=False))
+    np.testing.assert_array_equal(ids.mocap_geom, worlds("maze64_moving").ids.mocap_geom)
+
+
+def scatters(world) -> int:
+    config = RolloutConfig(world=world.spec.name, steps=200, chunk_steps=200)
+    r = MjxRollout(world, config, 2)
+    text = r.chunk_fn.lower(r.model, r.params, r.start, r.initial_carry(), r.keys, jnp.int32(0),
+                            jnp.asarray(r._kidnap_schedule(0, 200)), None, length=200, full_rate=False).as_text()
+    return len(re.findall(r"stablehlo\.scatter", text))
+
+
+def test_a_moving_world_steps_with_the_static_worlds_scatters(worlds):
+    # MJX's mocap kinematics and the extra bodies' subtree sums are scatters (slow on a GPU
+    # in their deterministic form); with the movers as world geoms none is left over
+    assert scatters(worlds("maze64_moving")) == scatters(worlds("maze64"))
