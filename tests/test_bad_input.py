@@ -223,8 +223,8 @@ def test_an_mjcf_that_does_not_compile_is_one_line(tmp_path, monkeypatch, capsys
 
     real = W.build_mjcf
 
-    def broken(spec, rangefinders=True):
-        root = real(spec, rangefinders)
+    def broken(spec, *args, **kwargs):
+        root = real(spec, *args, **kwargs)
         root.worldbody.add("geom", name="bad_box", type="box", size=(-0.1, 0.1, 0.1))
         return root
 
