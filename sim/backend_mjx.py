@@ -6,7 +6,8 @@ the same function the C backend runs with numpy: the rays are cast in one pass o
 distance and hit geom, equal to ``mjx.ray``'s readings), touch sensors from MJX's
 sensordata. Batch element ``b`` uses seed ``config.seed + b``: its noise is the C
 backend's for that seed (``noise.block_noise``), so the two backends agree within float32
-error. Each chunk is resampled on the device; while the host writes chunk k, the device
+error. Targets and dynamic obstacles are stepped as geoms of the world body (``mjx_model``),
+the same rollouts as MJX's mocap bodies give, without their scatters. Each chunk is resampled on the device; while the host writes chunk k, the device
 already computes chunk k + 1 (JAX's asynchronous dispatch).
 
 The physics guard is the C backend's (``step``): an element whose state is not finite, or
