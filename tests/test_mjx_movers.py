@@ -3,6 +3,7 @@ mjx_model``, the default) against MJX's own mocap bodies: the same rollouts to t
 contacts with the obstacles included, and a moving world's step without the scatters
 its mocap bodies cost (``tests/test_mjx_equals_c.py`` checks both against C MuJoCo)."""
 
+import dataclasses
 import re
 
 import jax
@@ -11,35 +12,43 @@ import mujoco
 import numpy as np
 import pytest
 
-from rcnav.mjcf import compile_model, model_ids
+from rcnav.mjcf import compile_model, load_world, model_ids
+from rcnav.mjcf.spec import ObstacleSpec
 from rcnav.mjcf.world import mocap_geoms
 from rcnav.sim.backend_mjx import MjxRollout, mjx_model
 from rcnav.sim.config import RolloutConfig
+from rcnav.sim.world import make_world
 
 pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
 STEPS = 1000
 # open loop: straight ahead for 200 steps, then a turn, so robots from random starts run
-# into walls and (in maze64_moving, seed 3) into a patrolling box
+# into walls and boxes
 STEERING = np.where(np.arange(STEPS) % 250 < 200, 0.0, 2.0).astype(np.float32)
 
 
-def run(world, movers: str, steering):
-    config = RolloutConfig(world=world.spec.name, steps=STEPS, chunk_steps=STEPS // 2, seed=3, start="random")
+def movers_world():
+    """corridor_blink (two targets, a blinking block) plus a box patrolling its right-hand
+    room: every kind of mover in one small world."""
+    spec = load_world("corridor_blink")
+    patrol = ObstacleSpec(kind="patrol", p0=(3.7, 1.8), p1=(3.7, 3.0), half_size=(0.1, 0.1), speed=0.04)
+    return make_world(dataclasses.replace(spec, name="corridor_movers", obstacles=spec.obstacles + (patrol,)))
+
+
+def run(world, movers: str):
+    config = RolloutConfig(world="corridor_blink", steps=STEPS, chunk_steps=STEPS // 2, seed=3, start="random")
     runner = MjxRollout(world, config, 8, movers=movers)
     carry, out = runner.initial_carry(), []
     for start in (0, STEPS // 2):
-        part = None if steering is None else steering[start:start + STEPS // 2]
-        carry, (full, _, resets) = runner.run_chunk(carry, start, STEPS // 2, full_rate=True, steering=part)
+        carry, (full, _, resets) = runner.run_chunk(carry, start, STEPS // 2, full_rate=True,
+                                                    steering=STEERING[start:start + STEPS // 2])
         out.append((jax.device_get(full), np.asarray(resets)))
     return out, runner.carry_to_host(carry)
 
 
-@pytest.mark.parametrize("name, steering", [("maze64_moving", STEERING), ("corridor", None),
-                                            ("corridor_blink", STEERING)])
-def test_geoms_equal_mocap_bodies_to_the_bit(worlds, name, steering):
-    world = worlds(name)
-    (chunks_m, carry_m), (chunks_g, carry_g) = run(world, "mocap", steering), run(world, "geoms", steering)
+def test_geoms_equal_mocap_bodies_to_the_bit():
+    world = movers_world()
+    (chunks_m, carry_m), (chunks_g, carry_g) = run(world, "mocap"), run(world, "geoms")
     for (full_m, resets_m), (full_g, resets_g) in zip(chunks_m, chunks_g):
         np.testing.assert_array_equal(resets_m, resets_g)
         for key in full_m:
@@ -47,12 +56,14 @@ def test_geoms_equal_mocap_bodies_to_the_bit(worlds, name, steering):
     for a, b in zip(carry_m, carry_g):
         for key in a:
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    if name == "maze64_moving":       # the comparison covers contacts with the moving boxes
-        touching = np.concatenate([full["contact"] for full, _ in chunks_m], axis=1).sum(-1) > 0
-        obstacles = np.concatenate([full["obstacles"] for full, _ in chunks_m], axis=1)
-        pose = np.concatenate([full["pose"] for full, _ in chunks_m], axis=1)
-        gap = np.linalg.norm(obstacles[..., :2] - pose[..., None, :2], axis=-1)
-        assert (touching & ((gap < 0.25) & (obstacles[..., 2] > 0)).any(-1)).sum() > 50
+    # the comparison covers contacts with the boxes, the patrolling one included
+    touching = np.concatenate([full["contact"] for full, _ in chunks_m], axis=1).sum(-1) > 0
+    obstacles = np.concatenate([full["obstacles"] for full, _ in chunks_m], axis=1)
+    pose = np.concatenate([full["pose"] for full, _ in chunks_m], axis=1)
+    gap = np.linalg.norm(obstacles[..., :2] - pose[..., None, :2], axis=-1)
+    near = (gap < 0.3) & (obstacles[..., 2] > 0)
+    assert (touching & near[..., 1]).sum() > 20, "no contact with the patrolling box"
+    assert np.unique(np.concatenate([full["targets"] for full, _ in chunks_m], axis=1)).size > 1   # captures
 
 
 def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
