@@ -83,7 +83,9 @@ def main() -> None:
         ids = mjcf.model_ids(model)
         world = SimWorld(base.spec, model, ids, world_params(base.spec, ids, 100))
         for batch in args.batches:
-            r, c = mjx_rate(world, args.steps, batch)
+            # the variant itself is stepped: its movers stay mocap bodies (rcnav's MJX backend
+            # recompiles them as world geoms from the spec, which would drop the variant's edits)
+            r, c = mjx_rate(world, args.steps, batch, movers="mocap")
             lines.append(f"| {name} | {model.ngeom} | {batch:,} | {r:,.0f} | {c:.0f} |")
             print(lines[-1], flush=True)
     emit(lines, args.out)
