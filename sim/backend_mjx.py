@@ -189,11 +189,8 @@ class MjxRollout:
                                      for b in range(self.batch)]
         qpos = jnp.asarray(qpos)
 
-        model = self.world.model
-        mocap = dict(mocap_pos=model.body_pos[model.body_mocapid >= 0].astype(np.float32),
-                     mocap_quat=model.body_quat[model.body_mocapid >= 0].astype(np.float32))
-        order = np.argsort(model.body_mocapid[model.body_mocapid >= 0])      # by mocap id
-        mocap = {k: jnp.asarray(v[order]) for k, v in mocap.items()}
+        reset = mujoco.MjData(self.world.model)       # the world model's mocap poses, as MuJoCo resets them
+        mocap = {k: jnp.asarray(getattr(reset, k), jnp.float32) for k in ("mocap_pos", "mocap_quat")}
 
         @jax.jit           # eager, mjx.forward would dispatch (and compile) op by op: tens of seconds
         def start(m, qpos):
