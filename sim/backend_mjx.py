@@ -7,8 +7,9 @@ distance and hit geom, equal to ``mjx.ray``'s readings), touch sensors from MJX'
 sensordata. Batch element ``b`` uses seed ``config.seed + b``: its noise is the C
 backend's for that seed (``noise.block_noise``), so the two backends agree within float32
 error. Targets and dynamic obstacles are stepped as geoms of the world body (``mjx_model``),
-the same rollouts as MJX's mocap bodies give, without their scatters. Each chunk is resampled on the device; while the host writes chunk k, the device
-already computes chunk k + 1 (JAX's asynchronous dispatch).
+the same rollouts as MJX's mocap bodies give, without their scatters. Each chunk is
+resampled on the device; while the host writes chunk k, the device already computes chunk
+k + 1 (JAX's asynchronous dispatch).
 
 The physics guard is the C backend's (``step``): an element whose state is not finite, or
 whose speed exceeds ``step.MAX_SPEED``, is put back to the start state (its agent state too)
