@@ -6,8 +6,10 @@ controller, rays, colours, labels and resampling are the same in all):
   sensors, no cull  the exported MJCF with its 17 rangefinder sensors and no cull
   -rangefinders     without them (the readings come from the own ray pass anyway; MJX
                     would cast every ray twice)
-  +cull 4           MJX's broad-phase cull, max_geom_pairs = max_contact_points = 4:
-                    the simulators' model since this benchmark (sim.world.make_world)
+  +cull 4           MJX's broad-phase cull, max_geom_pairs = max_contact_points = 4
+                    (the rows above keep the robot's empty attachment frame body)
+  +fused frame      the frame body fused into the world body (compiler fusestatic):
+                    the simulators' model (sim.world.make_world)
   +newton 1         solver iterations 1 (line search 4)
   +condim 1         frictionless robot-wall contact (1 constraint row instead of 4)
 
@@ -38,6 +40,7 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
         return s.compile()
 
     def no_cull(s):
+        s.compiler.fusestatic = False      # the robot's attachment frame stays a body
         for numeric in list(s.numerics):
             s.delete(numeric)
 
@@ -52,8 +55,12 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
         s.add_numeric(name="max_geom_pairs", data=[4])
         s.add_numeric(name="max_contact_points", data=[4])
 
-    def newton(s):
+    def fused(s):
         cull(s)
+        s.compiler.fusestatic = True
+
+    def newton(s):
+        fused(s)
         s.option.iterations = 1
         s.option.ls_iterations = 4
 
@@ -64,7 +71,7 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
 
     return [(name, compiled(edit)) for name, edit in
             [("sensors, no cull", no_cull), ("-rangefinders", no_range), ("+cull 4", cull),
-             ("+newton 1", newton), ("+condim 1", condim)]]
+             ("+fused frame", fused), ("+newton 1", newton), ("+condim 1", condim)]]
 
 
 def main() -> None:

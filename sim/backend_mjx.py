@@ -80,7 +80,7 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     scatters (``xpos.at[body_mocapid >= 0].set``) and sums the extra bodies' subtrees
     (centre of mass, composite inertia, bias forces) with more: on a GPU, in their
     deterministic form, most of a moving world's step. As world geoms the model has the
-    static world's three bodies; its geoms, their ids and properties are the world
+    static world's two bodies (the world and the chassis); its geoms, their ids and properties are the world
     model's (checked here), and each mover geom sits where its mocap body's ``mocap_pos``
     puts it (``model_ids.mocap_geom``: one geom at the body's origin, unrotated)."""
     if movers not in mjcf.MOVERS:

@@ -1,5 +1,5 @@
 """MJX's movers (targets, dynamic obstacles) as geoms of the world body (``backend_mjx.
-mjx_model``, the default) against MJX's own mocap bodies: the same rollouts to the bit,
+mjx_model``, the default) against MJX's own mocap bodies: the same rollouts up to float32 rounding,
 contacts with the obstacles included, and a moving world's step without the scatters
 its mocap bodies cost (``tests/test_mjx_equals_c.py`` checks both against C MuJoCo)."""
 
@@ -46,17 +46,26 @@ def run(world, movers: str):
     return out, runner.carry_to_host(carry)
 
 
-def test_geoms_equal_mocap_bodies_to_the_bit():
+def test_geoms_agree_with_mocap_bodies():
+    # The two programs differ in shape (2 bodies against 13), so XLA rounds some float32
+    # sums in another order: the poses part by float32 rounding only (measured 3.9e-6 m
+    # over these 8,000 robot-steps, contacts with walls and boxes included), and every
+    # discrete reading, each mover's pose and the restarts are the same to the bit.
     world = movers_world()
     (chunks_m, carry_m), (chunks_g, carry_g) = run(world, "mocap"), run(world, "geoms")
     for (full_m, resets_m), (full_g, resets_g) in zip(chunks_m, chunks_g):
         np.testing.assert_array_equal(resets_m, resets_g)
-        for key in full_m:
+        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
             np.testing.assert_array_equal(full_m[key], full_g[key], err_msg=key)
+        np.testing.assert_allclose(full_m["pose"], full_g["pose"], rtol=0, atol=1e-4)
+        np.testing.assert_allclose(full_m["distance"], full_g["distance"], rtol=0, atol=1e-3)
     for a, b in zip(carry_m, carry_g):
+        assert a.keys() == b.keys()
         for key in a:
-            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    # the comparison covers contacts with the boxes, the patrolling one included
+            if np.issubdtype(np.asarray(a[key]).dtype, np.floating):
+                np.testing.assert_allclose(a[key], b[key], rtol=1e-5, atol=1e-3, err_msg=key)
+            else:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     touching = np.concatenate([full["contact"] for full, _ in chunks_m], axis=1).sum(-1) > 0
     obstacles = np.concatenate([full["obstacles"] for full, _ in chunks_m], axis=1)
     pose = np.concatenate([full["pose"] for full, _ in chunks_m], axis=1)
@@ -69,7 +78,10 @@ def test_geoms_equal_mocap_bodies_to_the_bit():
 def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
     world = worlds("maze64_moving")
     model = mjx_model(world)
-    assert model.nmocap == 0 and model.nbody == worlds("maze64").model.nbody == 3
+    # the world body and the robot's chassis: the robot's attachment frame is fused away
+    # (mjcf.build_mjcf), so every body-tree pass of MJX sums over the one moving body
+    assert model.nmocap == 0 and model.nbody == worlds("maze64").model.nbody == 2
+    assert [model.body(b).name for b in range(model.nbody)] == ["world", "robot/chassis"]
     np.testing.assert_array_equal(model.geom_type, world.model.geom_type)
     np.testing.assert_array_equal(model.geom_size, world.model.geom_size)
     movers = world.ids.mocap_geom

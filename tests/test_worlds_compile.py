@@ -36,3 +36,30 @@ def test_exported_xml_reloads(tmp_path):
     model = mujoco.MjModel.from_xml_path(str(path))
     assert model.ngeom == mjcf.compile_model(spec).ngeom
     assert model.nkey == 1
+
+
+def test_fused_robot_frame_leaves_c_rollouts_unchanged():
+    # build_mjcf fuses the robot's empty attachment frame into the world body (one body
+    # fewer for MJX's body-tree passes): C MuJoCo's rollout is the same to the bit as with
+    # the frame kept, obstacles, contacts and restarts included
+    from rcnav.sim.backend_c import rollout_c
+    from rcnav.sim.config import RolloutConfig
+    from rcnav.sim.params import world_params
+    from rcnav.sim.world import SimWorld, make_world
+
+    fused = make_world("maze64_moving")
+    root = mjcf.build_mjcf(fused.spec, rangefinders=False)
+    root.compiler.fusestatic = False
+    model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+    ids = mjcf.model_ids(model)
+    kept = SimWorld(fused.spec, model, ids, world_params(fused.spec, ids, 100))
+    assert (fused.model.nbody, kept.model.nbody) == (model.nbody - 1, model.nbody)
+    assert fused.model.body(fused.ids.robot_body).name == "robot/chassis"
+    config = RolloutConfig(world="maze64_moving", steps=6000, chunk_steps=6000, seed=2)
+    # open loop (straight, then a turn): the robot runs into walls and boxes
+    steering = np.where(np.arange(6000) % 250 < 200, 0.0, 2.0).astype(np.float32)
+    a, b = next(rollout_c(fused, config, steering=steering)), next(rollout_c(kept, config, steering=steering))
+    assert a.full.keys() == b.full.keys() and a.resets == b.resets
+    for key in a.full:
+        np.testing.assert_array_equal(a.full[key], b.full[key], err_msg=key)
+    assert (a.full["contact"].sum(-1) > 0).any()
