@@ -8,7 +8,9 @@ controller, rays, colours, labels and resampling are the same in all):
                     would cast every ray twice)
   +cull 4           MJX's broad-phase cull, max_geom_pairs = max_contact_points = 4
                     (the rows above keep the robot's empty attachment frame body)
-  +fused frame      the frame body fused into the world body (compiler fusestatic):
+  +fused frame      the frame body fused into the world body (compiler fusestatic)
+  +line search 8    the Newton solver's line search capped at 8 evaluations instead of
+                    50 (MJX scans all of them whenever a robot of the batch touches):
                     the simulators' model (sim.world.make_world)
   +newton 1         solver iterations 1 (line search 4)
   +condim 1         frictionless robot-wall contact (1 constraint row instead of 4)
@@ -41,6 +43,7 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
 
     def no_cull(s):
         s.compiler.fusestatic = False      # the robot's attachment frame stays a body
+        s.option.ls_iterations = 50        # MuJoCo's default
         for numeric in list(s.numerics):
             s.delete(numeric)
 
@@ -59,8 +62,12 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
         cull(s)
         s.compiler.fusestatic = True
 
-    def newton(s):
+    def line_search(s):
         fused(s)
+        s.option.ls_iterations = mjcf.world.MJX_LS_ITERATIONS
+
+    def newton(s):
+        line_search(s)
         s.option.iterations = 1
         s.option.ls_iterations = 4
 
@@ -71,7 +78,8 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
 
     return [(name, compiled(edit)) for name, edit in
             [("sensors, no cull", no_cull), ("-rangefinders", no_range), ("+cull 4", cull),
-             ("+fused frame", fused), ("+newton 1", newton), ("+condim 1", condim)]]
+             ("+fused frame", fused),
+             ("+line search 8", line_search), ("+newton 1", newton), ("+condim 1", condim)]]
 
 
 def main() -> None:

@@ -29,6 +29,7 @@ from .spec import WALL, SpecError, WorldSpec
 # maze64 from 5.3 to 9.9 M env-steps/s at batch 16384 (bench/results/levers-maze64-h100.md).
 MJX_MAX_GEOM_PAIRS = 4
 MJX_MAX_CONTACT_POINTS = 4
+MJX_LS_ITERATIONS = 8
 
 MOVERS = ("mocap", "geoms")    # how targets and dynamic obstacles are modelled (build_mjcf)
 
@@ -58,6 +59,11 @@ def build_mjcf(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap"
     root.compiler.fusestatic = True
     root.option.timestep = spec.timestep
     root.option.integrator = "implicitfast"
+    # The Newton solver's line search stops at its tolerance within a few evaluations here
+    # (C and MJX rollouts with thousands of steps touching walls and boxes are the same to the
+    # bit with the default cap of 50). MJX runs it as a scan of ls_iterations steps, for every
+    # robot of a batch whenever one of them touches: the cap is its cost.
+    root.option.ls_iterations = MJX_LS_ITERATIONS
     root.option.gravity = (0, 0, -9.81)
     root.custom.add("numeric", name="max_geom_pairs", data=[MJX_MAX_GEOM_PAIRS])
     root.custom.add("numeric", name="max_contact_points", data=[MJX_MAX_CONTACT_POINTS])

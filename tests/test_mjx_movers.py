@@ -14,7 +14,7 @@ import pytest
 
 from rcnav.mjcf import compile_model, load_world, model_ids
 from rcnav.mjcf.spec import ObstacleSpec
-from rcnav.mjcf.world import mocap_geoms
+from rcnav.mjcf.world import MJX_LS_ITERATIONS, mocap_geoms
 from rcnav.sim.backend_mjx import MjxRollout, mjx_model
 from rcnav.sim.config import RolloutConfig
 from rcnav.sim.world import make_world
@@ -35,9 +35,11 @@ def movers_world():
     return make_world(dataclasses.replace(spec, name="corridor_movers", obstacles=spec.obstacles + (patrol,)))
 
 
-def run(world, movers: str):
+def run(world, movers: str, ls_iterations: int | None = None):
     config = RolloutConfig(world="corridor_blink", steps=STEPS, chunk_steps=STEPS // 2, seed=3, start="random")
     runner = MjxRollout(world, config, 8, movers=movers)
+    if ls_iterations is not None:      # the same model with another line-search cap
+        runner.model = runner.model.replace(opt=runner.model.opt.replace(ls_iterations=ls_iterations))
     carry, out = runner.initial_carry(), []
     for start in (0, STEPS // 2):
         carry, (full, _, resets) = runner.run_chunk(carry, start, STEPS // 2, full_rate=True,
@@ -73,6 +75,21 @@ def test_geoms_agree_with_mocap_bodies():
     near = (gap < 0.3) & (obstacles[..., 2] > 0)
     assert (touching & near[..., 1]).sum() > 20, "no contact with the patrolling box"
     assert np.unique(np.concatenate([full["targets"] for full, _ in chunks_m], axis=1)).size > 1   # captures
+
+
+def test_line_search_cap_changes_no_bit():
+    # mjcf.build_mjcf caps the Newton line search at MJX_LS_ITERATIONS evaluations (MJX
+    # scans them all for every robot whenever one touches): MuJoCo's default 50 gives the
+    # same rollouts to the bit, so the searches here stop well before the cap
+    world = movers_world()
+    assert world.model.opt.ls_iterations == MJX_LS_ITERATIONS < 50
+    (capped, carry_c), (default, carry_d) = run(world, "geoms"), run(world, "geoms", ls_iterations=50)
+    for (full_c, resets_c), (full_d, resets_d) in zip(capped, default):
+        np.testing.assert_array_equal(resets_c, resets_d)
+        for key in full_c:
+            np.testing.assert_array_equal(full_c[key], full_d[key], err_msg=key)
+    touching = np.concatenate([full["contact"] for full, _ in capped], axis=1).sum(-1) > 0
+    assert touching.sum() > 500
 
 
 def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):

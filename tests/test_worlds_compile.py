@@ -38,28 +38,31 @@ def test_exported_xml_reloads(tmp_path):
     assert model.nkey == 1
 
 
-def test_fused_robot_frame_leaves_c_rollouts_unchanged():
+def test_model_choices_leave_c_rollouts_unchanged():
     # build_mjcf fuses the robot's empty attachment frame into the world body (one body
-    # fewer for MJX's body-tree passes): C MuJoCo's rollout is the same to the bit as with
-    # the frame kept, obstacles, contacts and restarts included
+    # fewer for MJX's body-tree passes) and caps the line search at MJX_LS_ITERATIONS
+    # evaluations (MJX scans all of them): with MuJoCo's defaults instead (frame kept, 50),
+    # C MuJoCo's rollout is the same to the bit, open loop into walls and boxes
     from rcnav.sim.backend_c import rollout_c
     from rcnav.sim.config import RolloutConfig
     from rcnav.sim.params import world_params
     from rcnav.sim.world import SimWorld, make_world
 
-    fused = make_world("maze64_moving")
-    root = mjcf.build_mjcf(fused.spec, rangefinders=False)
+    shipped = make_world("maze64_moving")
+    root = mjcf.build_mjcf(shipped.spec, rangefinders=False)
     root.compiler.fusestatic = False
+    root.option.ls_iterations = 50
     model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
     ids = mjcf.model_ids(model)
-    kept = SimWorld(fused.spec, model, ids, world_params(fused.spec, ids, 100))
-    assert (fused.model.nbody, kept.model.nbody) == (model.nbody - 1, model.nbody)
-    assert fused.model.body(fused.ids.robot_body).name == "robot/chassis"
+    defaults = SimWorld(shipped.spec, model, ids, world_params(shipped.spec, ids, 100))
+    assert (shipped.model.nbody, defaults.model.nbody) == (model.nbody - 1, model.nbody)
+    assert shipped.model.body(shipped.ids.robot_body).name == "robot/chassis"
+    assert shipped.model.opt.ls_iterations == mjcf.world.MJX_LS_ITERATIONS < 50
     config = RolloutConfig(world="maze64_moving", steps=6000, chunk_steps=6000, seed=2)
     # open loop (straight, then a turn): the robot runs into walls and boxes
     steering = np.where(np.arange(6000) % 250 < 200, 0.0, 2.0).astype(np.float32)
-    a, b = next(rollout_c(fused, config, steering=steering)), next(rollout_c(kept, config, steering=steering))
+    a, b = (next(rollout_c(w, config, steering=steering)) for w in (shipped, defaults))
     assert a.full.keys() == b.full.keys() and a.resets == b.resets
     for key in a.full:
         np.testing.assert_array_equal(a.full[key], b.full[key], err_msg=key)
-    assert (a.full["contact"].sum(-1) > 0).any()
+    assert (a.full["contact"].sum(-1) > 0).sum() > 1000
