@@ -15,12 +15,13 @@ controller, rays, colours, labels and resampling are the same in all):
   +newton 1         solver iterations 1 (line search 4)
   +condim 1         frictionless robot-wall contact (1 constraint row instead of 4)
 
-    python bench/mjx_levers.py [--world maze64] [--batch 16384] [--steps 200] [--out FILE]
+    python bench/mjx_levers.py [--world maze64] [--batches 16384] [--steps 200] [--nondeterministic] [--out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 
 import jax
 import mujoco
@@ -29,7 +30,7 @@ from rcnav import mjcf
 from rcnav.sim.params import world_params
 from rcnav.sim.world import SimWorld, make_world
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
-from rollout import mjx_rate  # noqa: E402  (the same measurement as bench/rollout.py)
+from rollout import mjx_rate, parse_with_kernels  # noqa: E402  (the same measurement as bench/rollout.py)
 
 
 def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
@@ -88,11 +89,11 @@ def main() -> None:
     parser.add_argument("--batches", nargs="*", type=int, default=[16384])
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--out")
-    args = parser.parse_args()
+    args = parse_with_kernels(parser)      # deterministic kernels, as rcnav generate runs
     base = make_world(args.world)
     device = jax.devices()[0].device_kind
     lines = [f"MJX env-steps/s by model variant, {args.world}, {device}, jax {jax.__version__}, "
-             f"chunks of {args.steps} steps", "",
+             f"chunks of {args.steps} steps; XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}", "",
              "| variant | ngeom | batch | env-steps/s | compile s |", "|---|---:|---:|---:|---:|"]
     for name, model in variant_models(base.spec):
         ids = mjcf.model_ids(model)
