@@ -6,12 +6,14 @@ those of the rollout). Rows:
 
   rollout step                   the whole step of ``MjxRollout`` (rays, controller,
                                  labels, resampling, ``mjx.step``)
-  rollout step, movers as MJX's  the same with targets and obstacles as MJX's mocap bodies
-    mocap bodies                 (``backend_mjx.mjx_model``; the others: world geoms)
+  rollout step, MJX's mocap     the same with MJX's own paths (``backend_mjx.mjx_model``,
+    bodies and sensor pass       movers "mocap"): targets and obstacles as mocap bodies and
+                                 the touch sensors from MJX's sensor pass (the others: world
+                                 geoms and ``touch_mjx``)
   rollout step, mjx.ray pass     the same with ``mjx.ray`` on each ray (every geom)
                                  instead of the culled pass
   rollout step, no contacts      contacts disabled (what collision + constraints cost)
-  rollout step, no touch sensors sensors disabled (what the 17 touch sensors cost)
+  rollout step, no touch sensors the touch readings left out (what the 17 touch sensors cost)
   mjx.kinematics                 one kinematics pass of the stepped model, alone
   ray pass, culled               ``rays_mjx.cast`` (the geoms within sensor range), alone
   ray pass, mjx.ray              ``mjx.ray`` on each of the 17 rays, alone
@@ -67,12 +69,16 @@ def mjx_ray_pass(world: SimWorld):
         lambda v: mjx.ray(m, d, pnt, v, tuple(C.RAY_GEOMGROUP.tolist()), True, ids.robot_body))(vecs)
 
 
-def rollout_time(world: SimWorld, batch: int, steps: int, every_geom: bool = False, movers: str = "geoms"):
-    """(seconds per chunk, the runner, the carry after one chunk) of ``MjxRollout``."""
+def rollout_time(world: SimWorld, batch: int, steps: int, every_geom: bool = False, movers: str = "geoms",
+                 touch: bool = True):
+    """(seconds per chunk, the runner, the carry after one chunk) of ``MjxRollout``
+    (``touch=False``: without the touch readings; the stepped model has no sensor pass)."""
     config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
     runner = MjxRollout(world, config, batch, movers)
     if every_geom:
         runner.ray_pass = mjx_ray_pass(world)
+    if not touch:                          # read when the chunk program is first traced
+        runner.touch_sites = None
     best, _, carry = time_chunks(runner, steps)
     return best, runner, carry
 
@@ -88,12 +94,12 @@ def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
     world = make_world(world_name)
     seconds, runner, carry = rollout_time(world, batch, steps)
     rows = [("rollout step", seconds),
-            ("rollout step, movers as MJX's mocap bodies", rollout_time(world, batch, steps, movers="mocap")[0]),
+            ("rollout step, MJX's mocap bodies and sensor pass",
+             rollout_time(world, batch, steps, movers="mocap")[0]),
             ("rollout step, mjx.ray pass", rollout_time(world, batch, steps, every_geom=True)[0]),
             ("rollout step, no contacts",
              rollout_time(with_disabled(world, mujoco.mjtDisableBit.mjDSBL_CONTACT), batch, steps)[0]),
-            ("rollout step, no touch sensors",
-             rollout_time(with_disabled(world, mujoco.mjtDisableBit.mjDSBL_SENSOR), batch, steps)[0])]
+            ("rollout step, no touch sensors", rollout_time(world, batch, steps, touch=False)[0])]
     data, state = carry
     m, ids, p, config = runner.model, world.ids, runner.params, runner.config
 

@@ -3,11 +3,12 @@
 The step for one robot is ``step.control_step`` with jax.numpy and :class:`MjxPhysics`,
 the same function the C backend runs with numpy: the rays are cast in one pass of
 ``mjx.ray``'s intersection functions over the geoms within sensor range (``rays_mjx``:
-distance and hit geom, equal to ``mjx.ray``'s readings), touch sensors from MJX's
-sensordata. Batch element ``b`` uses seed ``config.seed + b``: its noise is the C
-backend's for that seed (``noise.block_noise``), so the two backends agree within float32
-error. Targets and dynamic obstacles are stepped as geoms of the world body (``mjx_model``),
-the same rollouts as MJX's mocap bodies give, without their scatters. Each chunk is
+distance and hit geom, equal to ``mjx.ray``'s readings), touch readings from the step's
+contacts (``touch_mjx``: MuJoCo's touch-sensor sums without MJX's sensor pass). Batch
+element ``b`` uses seed ``config.seed + b``: its noise is the C backend's for that seed
+(``noise.block_noise``), so the two backends agree within float32 error. Targets and
+dynamic obstacles are stepped as geoms of the world body (``mjx_model``), the same
+rollouts as MJX's mocap bodies give up to float32 rounding, without their scatters. Each chunk is
 resampled on the device; while the host writes chunk k, the device already computes chunk
 k + 1 (JAX's asynchronous dispatch).
 
@@ -20,6 +21,7 @@ host with it, for resuming.
 
 from __future__ import annotations
 
+import copy
 from functools import partial
 from typing import Iterator
 
@@ -39,6 +41,7 @@ from .rays_mjx import RayCandidates, cast, world_regions
 from .resample import resample_records
 from .start import start_pose
 from .step import Physics, StepInputs, control_step
+from .touch_mjx import TouchSites, touch_readings
 from .world import SimWorld
 
 
@@ -72,9 +75,10 @@ def batch_sharding(batch: int):
 
 
 def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
-    """The model MJX steps for ``world``: its own (``movers="mocap"``: MJX's mocap bodies),
-    or its targets and dynamic obstacles as geoms of the world body (``"geoms"``, the
-    default), placed each step through the robot's own copy of ``geom_pos``.
+    """The model MJX steps for ``world``: its own (``movers="mocap"``: MJX's mocap bodies and
+    sensor pass, the tests' reference), or its targets and dynamic obstacles as geoms of the
+    world body (``"geoms"``, the default), placed each step through the robot's own copy of
+    ``geom_pos``, with MJX's sensor stage off (the touch readings: ``touch_mjx``).
 
     With mocap bodies MJX's kinematics writes their poses into the body poses with
     scatters (``xpos.at[body_mocapid >= 0].set``) and sums the extra bodies' subtrees
@@ -85,8 +89,12 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     puts it (``model_ids.mocap_geom``: one geom at the body's origin, unrotated)."""
     if movers not in mjcf.MOVERS:
         raise ValueError(f"movers = {movers!r}: must be one of {mjcf.MOVERS}")
-    if movers == "mocap" or world.model.nmocap == 0:
+    if movers == "mocap":
         return world.model
+    if world.model.nmocap == 0:
+        model = copy.copy(world.model)
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR      # touch_mjx reads them
+        return model
     model = mjcf.compile_model(world.spec, rangefinders=False, movers="geoms")
     own = world.model
     same = model.ngeom == own.ngeom and all(
@@ -97,6 +105,7 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     if not same or model.nmocap or model.nbody != own.nbody - own.nmocap:
         raise ValueError(f"world {world.spec.name!r}: its movers as geoms do not match its model's geoms")
     model.opt.disableflags, model.opt.enableflags = own.opt.disableflags, own.opt.enableflags  # as set on it
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR          # touch_mjx reads them
     return model
 
 
@@ -110,9 +119,9 @@ class MjxPhysics(Physics):
     for the physics step), and the step's model has them in ``geom_pos``. ``"mocap"``:
     MJX's own way, a kinematics pass after placing them, the reference of the tests."""
 
-    def __init__(self, mjx, ids, m, start, ray_pass, movers: str = "geoms"):
+    def __init__(self, mjx, ids, m, start, ray_pass, movers: str = "geoms", touch_sites: TouchSites | None = None):
         self.mjx, self.ids, self.m, self.start, self.ray_pass = mjx, ids, m, start, ray_pass
-        self.movers = movers
+        self.movers, self.touch_sites = movers, touch_sites
 
     def restart(self, data, state, ok):
         return jax.tree.map(lambda now, fresh: jnp.where(ok, now, fresh), (data, state), self.start)
@@ -140,7 +149,15 @@ class MjxPhysics(Physics):
         m = self.m
         if self.movers == "geoms" and len(self.ids.mocap_geom):
             m = m.replace(geom_pos=put(m.geom_pos, self.ids.mocap_geom, data.mocap_pos))
-        return self.mjx.step(m, data)
+        return sensed(self.touch_sites, self.ids, self.mjx.step(m, data))
+
+
+def sensed(touch: TouchSites | None, ids, data):
+    """``data`` with its touch readings (``touch_mjx``) where the stepped model's sensor
+    stage is disabled (``touch`` given); else as MJX's sensor pass left it."""
+    if touch is None:
+        return data
+    return data.replace(sensordata=put(data.sensordata, ids.touch_adr, touch_readings(touch, data)))
 
 
 class MjxRollout:
@@ -153,7 +170,11 @@ class MjxRollout:
         if not config.noise:
             p = p._replace(noise_sigma=np.float32(0.0))
         self.params = jax.tree.map(jnp.asarray, p)
-        self.model = mjx.put_model(mjx_model(world, movers))
+        model = mjx_model(world, movers)
+        self.model = mjx.put_model(model)
+        # the touch readings from the contacts where the model's own sensor pass is off
+        self.touch_sites = (TouchSites.build(world.model, world.ids.touch_adr)
+                            if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR else None)
         self.n_obstacles = p.obstacle_p0.shape[0]
         # the batch axis is split over every visible device (when it divides evenly): the
         # elements never interact, so XLA partitions the vmapped chunk without communication
@@ -196,7 +217,8 @@ class MjxRollout:
         @jax.jit           # eager, mjx.forward would dispatch (and compile) op by op: tens of seconds
         def start(m, qpos):
             # the world model's mocap poses in every model (MJX's kinematics reads them only with "mocap")
-            forward = lambda q: mjx.forward(m, mjx.make_data(m).replace(qpos=q, **mocap))   # noqa: E731
+            def forward(q):
+                return sensed(self.touch_sites, ids, mjx.forward(m, mjx.make_data(m).replace(qpos=q, **mocap)))
             return jax.vmap(forward)(qpos) if self.per_element else forward(qpos)
 
         return start(self.model, qpos), A.initial_state(jnp, self.params, qpos[..., ids.qpos_adr[:2]])
@@ -228,7 +250,7 @@ class MjxRollout:
         return self._spread((data, state))
 
     def _step(self, m, p, start, carry, inputs):
-        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass, self.movers)
+        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass, self.movers, self.touch_sites)
         data, state, record, reset = control_step(jnp, sim, p, self.config.controller, self.points, *carry,
                                                   StepInputs(*inputs))
         return (data, state), (record, reset)

@@ -17,6 +17,7 @@ from rcnav.mjcf.spec import ObstacleSpec
 from rcnav.mjcf.world import MJX_LS_ITERATIONS, mocap_geoms
 from rcnav.sim.backend_mjx import MjxRollout, mjx_model
 from rcnav.sim.config import RolloutConfig
+from rcnav.sim.mjx_import import load_mjx
 from rcnav.sim.world import make_world
 
 pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
@@ -88,6 +89,9 @@ def test_line_search_cap_changes_no_bit():
         np.testing.assert_array_equal(resets_c, resets_d)
         for key in full_c:
             np.testing.assert_array_equal(full_c[key], full_d[key], err_msg=key)
+    for a, b in zip(carry_c, carry_d):
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     touching = np.concatenate([full["contact"] for full, _ in capped], axis=1).sum(-1) > 0
     assert touching.sum() > 500
 
@@ -107,9 +111,43 @@ def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
     # each mover geom starts where its mocap body starts
     order = np.argsort(world.model.body_mocapid[world.model.body_mocapid >= 0])
     np.testing.assert_array_equal(model.geom_pos[movers], world.model.body_pos[world.model.body_mocapid >= 0][order])
-    assert mjx_model(worlds("maze64")) is worlds("maze64").model      # nothing moves: the world's own
+    # MJX's sensor pass is off in the stepped model (sim.touch_mjx reads the touch sensors),
+    # and otherwise a world where nothing moves steps its own model
+    sensor = mujoco.mjtDisableBit.mjDSBL_SENSOR
+    assert model.opt.disableflags & sensor and not world.model.opt.disableflags & sensor
+    static = mjx_model(worlds("maze64"))
+    assert static is not worlds("maze64").model and static.opt.disableflags == sensor
+    np.testing.assert_array_equal(static.geom_pos, worlds("maze64").model.geom_pos)
+    assert mjx_model(world, "mocap") is world.model       # MJX's own movers and sensors: the reference
     with pytest.raises(ValueError, match="movers = 'bodies'"):
         mjx_model(world, "bodies")
+
+
+def test_touch_readings_equal_mjx_sensor_pass(worlds):
+    # sim.touch_mjx against MJX's own touch sensors on the same steps: 2,000 robots at random
+    # poses and velocities, a few hundred of them pressing on walls and boxes
+    from rcnav.sim.touch_mjx import TouchSites, touch_readings
+    mjx = load_mjx()
+    world = worlds("maze64_moving")
+    sites, model = TouchSites.build(world.model, world.ids.touch_adr), mjx.put_model(world.model)
+    rng = np.random.default_rng(0)
+    n = 2000
+    qpos = np.repeat(world.model.key_qpos[0][None], n, 0)
+    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (n, 2))
+    qpos[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    qvel = rng.normal(size=(n, 3)) * [0.3, 0.3, 1.0]
+    reset = mujoco.MjData(world.model)
+
+    def step(q, v):
+        d = mjx.make_data(model).replace(qpos=q, qvel=v, mocap_pos=jnp.asarray(reset.mocap_pos, jnp.float32),
+                                         mocap_quat=jnp.asarray(reset.mocap_quat, jnp.float32))
+        d = mjx.step(model, d)
+        return d.sensordata[world.ids.touch_adr], touch_readings(sites, d)
+
+    want, got = map(np.asarray, jax.jit(jax.vmap(step))(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32)))
+    assert (want.sum(-1) > 0).sum() > 300
+    np.testing.assert_array_equal(got > 0, want > 0)            # the contact readings
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=0)    # the forces: the sums' last bit
 
 
 def test_disabled_flags_carry_over(worlds):
