@@ -1,5 +1,5 @@
-"""MJX env-steps/s with the Newton line search capped at 8 evaluations (the worlds' models,
-``mjcf.world.MJX_LS_ITERATIONS``) against MuJoCo's default 50, side by side in one run.
+"""MJX env-steps/s with the Newton line search capped at 8 iterations (the worlds' models,
+``mjcf.world.LS_ITERATIONS``) against MuJoCo's default 50, side by side in one run.
 
 MJX runs the line search as a scan of ``ls_iterations`` steps whose body is a ``lax.cond``:
 vmapped over a batch it evaluates every step for every robot whenever one robot of the
@@ -20,7 +20,7 @@ import time
 import jax
 import numpy as np
 
-from rcnav.mjcf.world import MJX_LS_ITERATIONS
+from rcnav.mjcf.world import LS_ITERATIONS
 from rcnav.sim.backend_mjx import MjxRollout
 from rcnav.sim.config import RolloutConfig
 from rcnav.sim.world import make_world
@@ -39,7 +39,7 @@ def rate(world, batch: int, steps: int, ls_iterations: int, open_loop: bool) -> 
     best, touching = float("inf"), 0.0
     for i in range(3):
         start = time.perf_counter()
-        carry_next, (full, _, _) = jax.block_until_ready(runner.run_chunk(carry, 0, steps, True, steering))
+        _, (full, _, _) = jax.block_until_ready(runner.run_chunk(carry, 0, steps, True, steering))
         if i:
             best = min(best, time.perf_counter() - start)
         touching = float((np.asarray(full["contact"]).sum(-1) > 0).any(0).mean())
@@ -58,13 +58,13 @@ def main() -> None:
     lines = [f"MJX env-steps/s by line-search cap, {where}, jax {jax.__version__}, chunks of {args.steps} "
              "steps, random starts, full-rate records", "",
              "| world | steering | batch | steps with a robot touching | ls 50 | "
-             f"ls {MJX_LS_ITERATIONS} | x |", "|---|---|---:|---:|---:|---:|---:|"]
+             f"ls {LS_ITERATIONS} | x |", "|---|---|---:|---:|---:|---:|---:|"]
     for name in args.worlds:
         world = make_world(name)
         for open_loop in (False, True):
             for batch in args.batches:
                 (slow, touching), (fast, _) = (rate(world, batch, args.steps, ls, open_loop)
-                                               for ls in (50, MJX_LS_ITERATIONS))
+                                               for ls in (50, LS_ITERATIONS))
                 lines.append(f"| {name} | {'open loop' if open_loop else 'controller'} | {batch:,} | "
                              f"{touching:.1%} | {slow:,.0f} | {fast:,.0f} | {fast / slow:.2f} |")
                 print(lines[-1], flush=True)

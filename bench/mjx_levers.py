@@ -9,7 +9,7 @@ controller, rays, colours, labels and resampling are the same in all):
   +cull 4           MJX's broad-phase cull, max_geom_pairs = max_contact_points = 4
                     (the rows above keep the robot's empty attachment frame body)
   +fused frame      the frame body fused into the world body (compiler fusestatic)
-  +line search 8    the Newton solver's line search capped at 8 evaluations instead of
+  +line search 8    the Newton solver's line search capped at 8 iterations instead of
                     50 (MJX scans all of them whenever a robot of the batch touches):
                     the simulators' model (sim.world.make_world)
   +newton 1         solver iterations 1 (line search 4)
@@ -65,7 +65,7 @@ def variant_models(spec) -> list[tuple[str, mujoco.MjModel]]:
 
     def line_search(s):
         fused(s)
-        s.option.ls_iterations = mjcf.world.MJX_LS_ITERATIONS
+        s.option.ls_iterations = mjcf.world.LS_ITERATIONS
 
     def newton(s):
         line_search(s)

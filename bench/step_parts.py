@@ -13,7 +13,8 @@ those of the rollout). Rows:
   rollout step, mjx.ray pass     the same with ``mjx.ray`` on each ray (every geom)
                                  instead of the culled pass
   rollout step, no contacts      contacts disabled (what collision + constraints cost)
-  rollout step, no touch sensors the touch readings left out (what the 17 touch sensors cost)
+  rollout step, touch frozen     the touch readings not recomputed (they keep the start's
+                                 values): what ``touch_mjx`` costs
   mjx.kinematics                 one kinematics pass of the stepped model, alone
   ray pass, culled               ``rays_mjx.cast`` (the geoms within sensor range), alone
   ray pass, mjx.ray              ``mjx.ray`` on each of the 17 rays, alone
@@ -99,7 +100,7 @@ def parts(world_name: str, batch: int, steps: int) -> list[tuple[str, float]]:
             ("rollout step, mjx.ray pass", rollout_time(world, batch, steps, every_geom=True)[0]),
             ("rollout step, no contacts",
              rollout_time(with_disabled(world, mujoco.mjtDisableBit.mjDSBL_CONTACT), batch, steps)[0]),
-            ("rollout step, no touch sensors", rollout_time(world, batch, steps, touch=False)[0])]
+            ("rollout step, touch frozen", rollout_time(world, batch, steps, touch=False)[0])]
     data, state = carry
     m, ids, p, config = runner.model, world.ids, runner.params, runner.config
 

@@ -29,7 +29,9 @@ from .spec import WALL, SpecError, WorldSpec
 # maze64 from 5.3 to 9.9 M env-steps/s at batch 16384 (bench/results/levers-maze64-h100.md).
 MJX_MAX_GEOM_PAIRS = 4
 MJX_MAX_CONTACT_POINTS = 4
-MJX_LS_ITERATIONS = 8
+
+# The Newton solver's line-search iterations, both backends (MuJoCo's default: 50); see build_mjcf.
+LS_ITERATIONS = 8
 
 MOVERS = ("mocap", "geoms")    # how targets and dynamic obstacles are modelled (build_mjcf)
 
@@ -55,15 +57,16 @@ def build_mjcf(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap"
     root.compiler.angle = "radian"
     # dm_control's ``attach`` gives the robot an empty static frame body; fused into the world
     # body, every body-tree pass has one body fewer (in MJX each is a scatter: 16 of the 54 in
-    # a step). C MuJoCo's rollouts are the same to the bit (30,000 steps of maze64 and maze64_moving).
+    # a step). C MuJoCo's rollouts are the same to the bit (tests/test_worlds_compile.py; also
+    # measured over 30,000 closed-loop steps of maze64 and maze64_moving).
     root.compiler.fusestatic = True
     root.option.timestep = spec.timestep
     root.option.integrator = "implicitfast"
-    # The Newton solver's line search stops at its tolerance within a few evaluations here
-    # (C and MJX rollouts with thousands of steps touching walls and boxes are the same to the
-    # bit with the default cap of 50). MJX runs it as a scan of ls_iterations steps, for every
-    # robot of a batch whenever one of them touches: the cap is its cost.
-    root.option.ls_iterations = MJX_LS_ITERATIONS
+    # The Newton solver's line search never needs more than 8 iterations here: C and MJX
+    # rollouts with thousands of steps touching walls and boxes are the same to the bit with
+    # MuJoCo's default cap of 50 (tests). MJX runs it as a scan of ls_iterations steps, for
+    # every robot of a batch whenever one of them touches: the cap is its cost.
+    root.option.ls_iterations = LS_ITERATIONS
     root.option.gravity = (0, 0, -9.81)
     root.custom.add("numeric", name="max_geom_pairs", data=[MJX_MAX_GEOM_PAIRS])
     root.custom.add("numeric", name="max_contact_points", data=[MJX_MAX_CONTACT_POINTS])

@@ -41,7 +41,7 @@ from .rays_mjx import RayCandidates, cast, world_regions
 from .resample import resample_records
 from .start import start_pose
 from .step import Physics, StepInputs, control_step
-from .touch_mjx import TouchSites, touch_readings
+from .touch_mjx import TouchSites, reads_touch_only, touch_readings
 from .world import SimWorld
 
 
@@ -78,33 +78,45 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     """The model MJX steps for ``world``: its own (``movers="mocap"``: MJX's mocap bodies and
     sensor pass, the tests' reference), or its targets and dynamic obstacles as geoms of the
     world body (``"geoms"``, the default), placed each step through the robot's own copy of
-    ``geom_pos``, with MJX's sensor stage off (the touch readings: ``touch_mjx``).
+    ``geom_pos``. Where the world's only sensors are touch sensors (``touch_from_contacts``),
+    the model's sensor stage is off and ``touch_mjx`` gives them.
 
     With mocap bodies MJX's kinematics writes their poses into the body poses with
     scatters (``xpos.at[body_mocapid >= 0].set``) and sums the extra bodies' subtrees
     (centre of mass, composite inertia, bias forces) with more: on a GPU, in their
     deterministic form, most of a moving world's step. As world geoms the model has the
-    static world's two bodies (the world and the chassis); its geoms, their ids and properties are the world
-    model's (checked here), and each mover geom sits where its mocap body's ``mocap_pos``
-    puts it (``model_ids.mocap_geom``: one geom at the body's origin, unrotated)."""
+    static world's two bodies (the world and the chassis); its geoms, their ids and
+    properties and its sensors are the world model's (checked here), and each mover geom sits
+    where its mocap body's ``mocap_pos`` puts it (``model_ids.mocap_geom``: one geom at the
+    body's origin, unrotated)."""
     if movers not in mjcf.MOVERS:
         raise ValueError(f"movers = {movers!r}: must be one of {mjcf.MOVERS}")
     if movers == "mocap":
         return world.model
-    if world.model.nmocap == 0:
-        model = copy.copy(world.model)
-        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR      # touch_mjx reads them
-        return model
-    model = mjcf.compile_model(world.spec, rangefinders=False, movers="geoms")
     own = world.model
+    if own.nmocap == 0:
+        return without_sensor_pass(copy.copy(own)) if touch_from_contacts(own) else own
+    model = mjcf.compile_model(world.spec, rangefinders=False, movers="geoms")
     same = model.ngeom == own.ngeom and all(
         np.array_equal(getattr(model, f), getattr(own, f))
         for f in ("geom_type", "geom_size", "geom_group", "geom_contype", "geom_conaffinity", "geom_rgba",
                   "geom_friction", "geom_solref", "geom_solimp", "geom_condim", "geom_matid"))
     same &= model.opt.timestep == own.opt.timestep and model.opt.integrator == own.opt.integrator
+    same &= model.nsensordata == own.nsensordata and all(
+        np.array_equal(getattr(model, f), getattr(own, f)) for f in ("sensor_type", "sensor_adr", "sensor_objid"))
     if not same or model.nmocap or model.nbody != own.nbody - own.nmocap:
         raise ValueError(f"world {world.spec.name!r}: its movers as geoms do not match its model's geoms")
     model.opt.disableflags, model.opt.enableflags = own.opt.disableflags, own.opt.enableflags  # as set on it
+    return without_sensor_pass(model) if touch_from_contacts(own) else model
+
+
+def touch_from_contacts(model: mujoco.MjModel) -> bool:
+    """Whether MJX steps ``model`` with its sensor pass off and ``touch_mjx`` gives its
+    sensors: they are touch sensors only, and its own sensor stage is on."""
+    return reads_touch_only(model) and not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
+
+
+def without_sensor_pass(model: mujoco.MjModel) -> mujoco.MjModel:
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR          # touch_mjx reads them
     return model
 
@@ -117,7 +129,9 @@ class MjxPhysics(Physics):
     mocap poses (the carry is the C backend's), the rays see them through ``geom_xpos``
     written directly (the rays never see the robot's own geoms, so its kinematics waits
     for the physics step), and the step's model has them in ``geom_pos``. ``"mocap"``:
-    MJX's own way, a kinematics pass after placing them, the reference of the tests."""
+    MJX's own way, a kinematics pass after placing them, the reference of the tests.
+    ``touch_sites``: the touch readings come from ``touch_mjx`` after each step (the stepped
+    model's sensor pass is off), or, None, from MJX's sensor pass."""
 
     def __init__(self, mjx, ids, m, start, ray_pass, movers: str = "geoms", touch_sites: TouchSites | None = None):
         self.mjx, self.ids, self.m, self.start, self.ray_pass = mjx, ids, m, start, ray_pass
@@ -172,9 +186,9 @@ class MjxRollout:
         self.params = jax.tree.map(jnp.asarray, p)
         model = mjx_model(world, movers)
         self.model = mjx.put_model(model)
-        # the touch readings from the contacts where the model's own sensor pass is off
-        self.touch_sites = (TouchSites.build(world.model, world.ids.touch_adr)
-                            if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR else None)
+        # the touch readings from the contacts where the stepped model's sensor pass is off
+        self.touch_sites = (TouchSites.build(model, world.ids.touch_adr)
+                            if movers == "geoms" and touch_from_contacts(world.model) else None)
         self.n_obstacles = p.obstacle_p0.shape[0]
         # the batch axis is split over every visible device (when it divides evenly): the
         # elements never interact, so XLA partitions the vmapped chunk without communication

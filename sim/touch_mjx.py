@@ -4,11 +4,12 @@ MuJoCo's touch sensor (engine_sensor.c; MJX's ``sensor.py`` computes it the same
 the normal force of every contact of the site's body whose normal ray, from the contact
 point, passes through the site's volume. MJX's sensor pass decodes each contact's force
 with small scatters and writes ``sensordata`` with another: on a GPU, in their
-deterministic form, 14 of maze64's 54.6 ns per env-step (bench/results/
-step-parts-maze64-h100-levers.md). Here the same sums are gathers and one product, run
+deterministic form. With the whole stage off a maze64 step took 14 of its 54.6 ns less on
+an H100 (bench/results/step-parts-maze64-h100-levers.md); these sums' own cost there is
+not measured yet. Here the same sums are gathers and one product, run
 after ``mjx.step`` on the contacts, constraint forces and site poses that step computed
 (the values the sensor pass reads inside the step), with the sensor stage disabled in
-the stepped model (``backend_mjx.mjx_model``). Written against MJX's own sensor output
+the stepped model (``backend_mjx.mjx_model``). Checked against MJX's own sensor output
 (tests/test_mjx_movers.py) and C MuJoCo's (tests/test_mjx_equals_c.py).
 """
 
@@ -22,6 +23,14 @@ import mujoco
 import numpy as np
 
 from .mjx_import import load_mjx
+
+
+def reads_touch_only(model: mujoco.MjModel) -> bool:
+    """Whether ``touch_readings`` gives every sensor of ``model`` as MJX's sensor pass would:
+    touch sensors only (the simulators' models), without cutoff or noise, pyramidal cones."""
+    touch = model.sensor_type == mujoco.mjtSensor.mjSENS_TOUCH
+    return bool(model.nsensor and touch.all() and not model.sensor_cutoff.any() and not model.sensor_noise.any()
+                and model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL)
 
 
 class TouchSites(NamedTuple):
@@ -38,8 +47,9 @@ class TouchSites(NamedTuple):
 
     @classmethod
     def build(cls, model: mujoco.MjModel, touch_adr: np.ndarray) -> TouchSites:
-        if model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
-            raise ValueError("touch readings: only the pyramidal friction cone is supported")
+        if not reads_touch_only(model):
+            raise ValueError("touch readings: the model has sensors other than touch sensors, a cutoff, "
+                             "noise or an elliptic cone (keep MJX's sensor pass)")
         touch = np.flatnonzero(model.sensor_type == mujoco.mjtSensor.mjSENS_TOUCH)
         if not np.array_equal(model.sensor_adr[touch], touch_adr):
             raise ValueError(f"touch readings: the touch sensors' addresses {model.sensor_adr[touch].tolist()} "
@@ -51,7 +61,7 @@ class TouchSites(NamedTuple):
         # a pyramidal contact of dimension d has 2 (d - 1) rows (1 when frictionless); the
         # normal force is their sum (MJX: support._decode_pyramid)
         width = np.where(contact.dim == 1, 1, 2 * (contact.dim - 1))
-        span = np.arange(max(int(width.max(initial=1)), 1))
+        span = np.arange(int(width.max(initial=1)))
         rows = np.maximum(contact.efc_address, 0)[:, None] + span[None]
         return cls(site.astype(np.int32), model.site_bodyid[site].astype(np.int32), model.site_size[site].copy(),
                    int(model.site_type[site[0]]), model.geom_bodyid.astype(np.int32), rows.astype(np.int32),

@@ -14,7 +14,7 @@ import pytest
 
 from rcnav.mjcf import compile_model, load_world, model_ids
 from rcnav.mjcf.spec import ObstacleSpec
-from rcnav.mjcf.world import MJX_LS_ITERATIONS, mocap_geoms
+from rcnav.mjcf.world import LS_ITERATIONS, mocap_geoms
 from rcnav.sim.backend_mjx import MjxRollout, mjx_model
 from rcnav.sim.config import RolloutConfig
 from rcnav.sim.mjx_import import load_mjx
@@ -50,7 +50,7 @@ def run(world, movers: str, ls_iterations: int | None = None):
 
 
 def test_geoms_agree_with_mocap_bodies():
-    # The two programs differ in shape (2 bodies against 13), so XLA rounds some float32
+    # The two programs differ in shape (2 bodies against 6), so XLA rounds some float32
     # sums in another order: the poses part by float32 rounding only (measured 3.9e-6 m
     # over these 8,000 robot-steps, contacts with walls and boxes included), and every
     # discrete reading, each mover's pose and the restarts are the same to the bit.
@@ -79,11 +79,11 @@ def test_geoms_agree_with_mocap_bodies():
 
 
 def test_line_search_cap_changes_no_bit():
-    # mjcf.build_mjcf caps the Newton line search at MJX_LS_ITERATIONS evaluations (MJX
+    # mjcf.build_mjcf caps the Newton line search at LS_ITERATIONS iterations (MJX
     # scans them all for every robot whenever one touches): MuJoCo's default 50 gives the
     # same rollouts to the bit, so the searches here stop well before the cap
     world = movers_world()
-    assert world.model.opt.ls_iterations == MJX_LS_ITERATIONS < 50
+    assert world.model.opt.ls_iterations == LS_ITERATIONS < 50
     (capped, carry_c), (default, carry_d) = run(world, "geoms"), run(world, "geoms", ls_iterations=50)
     for (full_c, resets_c), (full_d, resets_d) in zip(capped, default):
         np.testing.assert_array_equal(resets_c, resets_d)
@@ -119,6 +119,9 @@ def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
     assert static is not worlds("maze64").model and static.opt.disableflags == sensor
     np.testing.assert_array_equal(static.geom_pos, worlds("maze64").model.geom_pos)
     assert mjx_model(world, "mocap") is world.model       # MJX's own movers and sensors: the reference
+    # a model with other sensors (the exported MJCF's rangefinders) keeps MJX's sensor pass
+    exported = dataclasses.replace(worlds("maze64"), model=compile_model(worlds("maze64").spec))
+    assert mjx_model(exported) is exported.model
     with pytest.raises(ValueError, match="movers = 'bodies'"):
         mjx_model(world, "bodies")
 
@@ -147,7 +150,7 @@ def test_touch_readings_equal_mjx_sensor_pass(worlds):
     want, got = map(np.asarray, jax.jit(jax.vmap(step))(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32)))
     assert (want.sum(-1) > 0).sum() > 300
     np.testing.assert_array_equal(got > 0, want > 0)            # the contact readings
-    np.testing.assert_allclose(got, want, rtol=1e-6, atol=0)    # the forces: the sums' last bit
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=0)    # the forces, to the sums' rounding
 
 
 def test_disabled_flags_carry_over(worlds):

@@ -40,8 +40,8 @@ def test_exported_xml_reloads(tmp_path):
 
 def test_model_choices_leave_c_rollouts_unchanged():
     # build_mjcf fuses the robot's empty attachment frame into the world body (one body
-    # fewer for MJX's body-tree passes) and caps the line search at MJX_LS_ITERATIONS
-    # evaluations (MJX scans all of them): with MuJoCo's defaults instead (frame kept, 50),
+    # fewer for MJX's body-tree passes) and caps the line search at LS_ITERATIONS
+    # iterations (MJX scans all of them): with MuJoCo's defaults instead (frame kept, 50),
     # C MuJoCo's rollout is the same to the bit, open loop into walls and boxes
     from rcnav.sim.backend_c import rollout_c
     from rcnav.sim.config import RolloutConfig
@@ -57,7 +57,7 @@ def test_model_choices_leave_c_rollouts_unchanged():
     defaults = SimWorld(shipped.spec, model, ids, world_params(shipped.spec, ids, 100))
     assert (shipped.model.nbody, defaults.model.nbody) == (model.nbody - 1, model.nbody)
     assert shipped.model.body(shipped.ids.robot_body).name == "robot/chassis"
-    assert shipped.model.opt.ls_iterations == mjcf.world.MJX_LS_ITERATIONS < 50
+    assert shipped.model.opt.ls_iterations == mjcf.world.LS_ITERATIONS < 50
     config = RolloutConfig(world="maze64_moving", steps=6000, chunk_steps=6000, seed=2)
     # open loop (straight, then a turn): the robot runs into walls and boxes
     steering = np.where(np.arange(6000) % 250 < 200, 0.0, 2.0).astype(np.float32)
