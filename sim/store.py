@@ -28,6 +28,7 @@ byte-identical to an uninterrupted one.
 
 from __future__ import annotations
 
+import asyncio
 import errno
 import fcntl
 import json
@@ -39,6 +40,8 @@ from typing import Any
 import numpy as np
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
+from zarr.core.sync import sync
+
 from rcnav.errors import RcnavError
 
 from .schema import FILL, SCHEMA, description
@@ -121,6 +124,18 @@ def committed_steps(path: str | Path) -> int:
         return int(read_marker(path).get("committed_steps", 0))
     except (StoreError, TypeError, ValueError):
         return 0
+
+
+async def _write_all(writes: list[tuple[zarr.Array, slice, np.ndarray]]) -> None:
+    """``array[rows] = data`` for every write, run together on zarr's event loop: most of a
+    chunk write's time is zarr's per-call work (its codec and store hops), which overlaps
+    across arrays. Every write ends before the first error is raised, so none is still
+    running when the caller decides what the store holds."""
+    done = await asyncio.gather(*(array.async_array.setitem(rows, data) for array, rows, data in writes),
+                                return_exceptions=True)
+    for result in done:
+        if isinstance(result, BaseException):
+            raise result
 
 
 class StoreWriter:
@@ -269,6 +284,7 @@ class StoreWriter:
             raise StoreError(f"store {str(self.path)!r}: chunk {index} out of order "
                              f"(committed {self.committed} steps)")
         length = min(self.chunk_steps, self.steps - start)
+        writes = []
         for (group, name), array in self.arrays.items():
             data = resampled[name] if group == "resampled" else full[name]
             lo = start // self.factor if group == "resampled" else start
@@ -276,7 +292,9 @@ class StoreWriter:
             if data.shape[0] != n:
                 raise StoreError(f"store {str(self.path)!r}: {group}/{name} chunk {index} has "
                                  f"{data.shape[0]} rows, expected {n}")
-            array[lo:lo + n] = np.asarray(data, dtype=array.dtype)
+            if array.size:        # an empty trailing dimension (no obstacles, no targets) has no chunks
+                writes.append((array, slice(lo, lo + n), np.asarray(data, dtype=array.dtype)))
+        sync(_write_all(writes))
         name = None
         if carry is not None:
             name = CARRY.format(index)
