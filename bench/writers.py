@@ -106,7 +106,8 @@ def main() -> None:
                      t["bytes"] / 1e3, t["row_bytes"]))
         print(rows[-1], flush=True)
     lines = [f"Store writers ({args.workers} processes) absorbing {args.stores} {args.world} stores per chunk "
-             f"length, resampled data only (factor 100), {args.chunks} chunks a store, the first not timed; "
+             f"length, resampled data only (factor {RolloutConfig(world=args.world).resample_factor}), "
+             f"{args.chunks} chunks a store, the first not timed; "
              f"{os.cpu_count()} CPU cores ({platform.processor() or platform.machine()}), zarr {zarr.__version__}. "
              f"'processes for {args.raw_rate:.3g}': writer processes of this machine's speed that absorb "
              "that raw rate (the default is maze64_moving's at batch 65,536 on one H100).", "",
