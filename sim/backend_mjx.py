@@ -186,9 +186,9 @@ class MjxRollout:
         self.params = jax.tree.map(jnp.asarray, p)
         model = mjx_model(world, movers)
         self.model = mjx.put_model(model)
-        # the touch readings from the contacts where the stepped model's sensor pass is off
+        # the touch readings from the contacts where mjx_model turned the sensor pass off
         self.touch_sites = (TouchSites.build(model, world.ids.touch_adr)
-                            if movers == "geoms" and touch_from_contacts(world.model) else None)
+                            if touch_from_contacts(world.model) and not touch_from_contacts(model) else None)
         self.n_obstacles = p.obstacle_p0.shape[0]
         # the batch axis is split over every visible device (when it divides evenly): the
         # elements never interact, so XLA partitions the vmapped chunk without communication
