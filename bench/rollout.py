@@ -70,11 +70,13 @@ def time_chunks(runner: MjxRollout, steps: int) -> tuple[float, float, object]:
     start = time.perf_counter()
     carry = first = run(runner.initial_carry())
     compile_s = time.perf_counter() - start
+    print(f"  batch {runner.batch:,}, {steps:,} steps: first chunk (compiles) {compile_s:.1f} s", flush=True)
     best = float("inf")
     for _ in range(2):
         start = time.perf_counter()
         carry = run(carry)
         best = min(best, time.perf_counter() - start)
+        print(f"  chunk {time.perf_counter() - start:.1f} s", flush=True)
     return best, compile_s, first
 
 
@@ -94,9 +96,14 @@ def stream_rate(world_name: str, batch: int, chunk: int, chunks: int, root: str)
     config = RolloutConfig(world=world_name, steps=chunk * chunks, chunk_steps=chunk, full_rate=False)
     out = tempfile.mkdtemp(dir=root)
     marks: list[float] = []
+    begin = time.perf_counter()
+
+    def handed_over(index):
+        marks.append(time.perf_counter())
+        print(f"  chunk {index} handed over {marks[-1] - begin:.1f} s into the run", flush=True)
+
     try:
-        generate_batch(config, out, batch, backend="mjx", progress=False,
-                       on_chunk=lambda index: marks.append(time.perf_counter()))
+        generate_batch(config, out, batch, backend="mjx", progress=False, on_chunk=handed_over)
         end = time.perf_counter()
     finally:
         shutil.rmtree(out, ignore_errors=True)
@@ -128,6 +135,10 @@ def main() -> None:
     parser.add_argument("--stream-chunk", type=int, default=10_000, help="steps per streamed chunk")
     parser.add_argument("--stream-chunks", type=int, default=5, help="chunks per streamed run (>= 4)")
     parser.add_argument("--stream-dir", default=tempfile.gettempdir(), help="where streamed stores go")
+    parser.add_argument("--no-stream-raw", action="store_true",
+                        help="skip the streaming rows' raw rate (when a longer measurement than one call "
+                             "allows is split: measure it with --steps CHUNK --batches BATCH on the same "
+                             "machine, and compare the two tables)")
     parser.add_argument("--out")
     args = parse_with_kernels(parser)
     if args.stream_batch and args.stream_chunks < 4:
@@ -147,12 +158,15 @@ def main() -> None:
                 rows.append((name, f"MJX ({device}), movers as {movers}", batch, rate, compile_s, rate / c))
                 print(rows[-1], flush=True)
         for batch in args.stream_batch:
-            raw, compile_s = mjx_rate(world, args.stream_chunk, batch)
-            rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, raw", batch, raw, compile_s, raw / c))
-            print(rows[-1], flush=True)
+            raw = None
+            if not args.no_stream_raw:
+                raw, compile_s = mjx_rate(world, args.stream_chunk, batch)
+                rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, raw", batch, raw, compile_s, raw / c))
+                print(rows[-1], flush=True)
             rate, tail = stream_rate(name, batch, args.stream_chunk, args.stream_chunks, args.stream_dir)
+            share = "" if raw is None else f"{rate / raw:.0%} of raw; "
             rows.append((name, f"MJX, chunks of {args.stream_chunk:,}, streamed to stores "
-                               f"({rate / raw:.0%} of raw; then {tail:.0f} s to write the last chunk "
+                               f"({share}then {tail:.0f} s to write the last chunk "
                                "and finish)", batch, rate, None, rate / c))
             print(rows[-1], flush=True)
     lines = [f"env-steps/s, {device}, {cores} CPU cores ({platform.processor() or platform.machine()}), "
