@@ -1,10 +1,14 @@
 """MJX env-steps/s along a rollout: is the rate a property of the chunk length or of the
 robots' state? Runs ``--chunks`` consecutive chunks of ``--steps`` (one compiled program)
 at one batch and prints each chunk's rate against the step it starts at, then (same
-machine, same run) chunks of ``--long`` steps from the end state. Prints one table.
+machine, same run) chunks of ``--long`` steps from the end state, once per ``--solve``
+(``compact``: rcnav's step, the constraint solve only for the robots that need it,
+``sim/solve_mjx.py``; ``whole``: ``mjx.step``, the solve over the whole batch; the same
+bits). Prints one table.
 
     python bench/chunk_drift.py [--world maze64_moving] [--batch 65536] [--steps 500]
-                                [--chunks 20] [--long 5000] [--out FILE]
+                                [--chunks 20] [--long 5000] [--start paper] [--solve compact whole]
+                                [--out FILE]
 """
 
 from __future__ import annotations
@@ -34,25 +38,37 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=65536)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--chunks", type=int, default=20)
-    parser.add_argument("--long", type=int, default=5000, help="then two chunks of this length (0: none)")
+    parser.add_argument("--long", type=int, default=5000, help="then three chunks of this length (0: none)")
+    parser.add_argument("--start", default="paper", choices=["paper", "random"],
+                        help="every element from the paper's start pose, or each from its own (sim.start)")
+    parser.add_argument("--solve", nargs="*", default=["compact", "whole"], choices=["compact", "whole"])
     parser.add_argument("--out")
     args = parse_with_kernels(parser)
     world = make_world(args.world)
     total = args.steps * args.chunks + 3 * args.long
-    config = RolloutConfig(world=args.world, steps=total, chunk_steps=args.steps, full_rate=False)
-    runner = MjxRollout(world, config, args.batch)
-    carry, start, rows = runner.initial_carry(), 0, []
-    for length, count in ((args.steps, args.chunks), (args.long, 3 if args.long else 0)):
-        for k in range(count):
+    config = RolloutConfig(world=args.world, steps=total, chunk_steps=args.steps, full_rate=False,
+                           start=args.start)
+    plan = [(args.steps, k == 0) for k in range(args.chunks)] + [(args.long, k == 0) for k in range(3 if args.long else 0)]
+    seconds = {}
+    for solve in args.solve:
+        runner = MjxRollout(world, config, args.batch, compact_solve=solve == "compact")
+        carry, start, seconds[solve] = runner.initial_carry(), 0, []
+        for length, _ in plan:
             carry, s = timed(runner, carry, start, length)
-            rows.append((start, length, s, args.batch * length / s, k == 0))
-            print(rows[-1], flush=True)
+            seconds[solve].append(s)
+            print(solve, start, length, f"{args.batch * length / s:,.0f}", flush=True)
             start += length
-    lines = [f"{args.world}, batch {args.batch:,}, {jax.devices()[0].device_kind}, jax {jax.__version__}; "
-             "each chunk's rate against the step it starts at (a chunk length's first chunk compiles)", "",
-             "| first step | chunk steps | s | env-steps/s |", "|---:|---:|---:|---:|"]
-    for first, length, s, rate, compiles in rows:
-        lines.append(f"| {first:,} | {length:,} | {s:.2f} | {'(compiles) ' if compiles else ''}{rate:,.0f} |")
+    lines = [f"{args.world}, batch {args.batch:,}, {args.start} starts, {jax.devices()[0].device_kind}, jax {jax.__version__}; "
+             "env-steps/s of each chunk against the step it starts at (a chunk length's first chunk compiles); "
+             "solve: compact = the constraint solve only for the robots that need it, whole = mjx.step's", "",
+             "| first step | chunk steps | " + " | ".join(f"{s} s | {s} env-steps/s" for s in args.solve) + " |",
+             "|---:|---:|" + "---:|---:|" * len(args.solve)]
+    first = 0
+    for k, (length, compiles) in enumerate(plan):
+        cells = [f"{seconds[s][k]:.2f} | {'(compiles) ' if compiles else ''}{args.batch * length / seconds[s][k]:,.0f}"
+                 for s in args.solve]
+        lines.append(f"| {first:,} | {length:,} | " + " | ".join(cells) + " |")
+        first += length
     emit(lines, args.out)
 
 

@@ -11,7 +11,7 @@ writers early and would count the device's idle wait as streaming), and the time
 last chunk's writes take after it is given separately. Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
-                            [--steps 500] [--movers geoms mocap] [--stream-batch 4096] [--stream-chunk 10000]
+                            [--steps 500] [--movers geoms mocap] [--solve compact whole] [--stream-batch 4096] [--stream-chunk 10000]
                             [--stream-chunks 5] [--out bench/results/rollout-<card>.md]
 """
 
@@ -80,11 +80,14 @@ def time_chunks(runner: MjxRollout, steps: int) -> tuple[float, float, object]:
     return best, compile_s, first
 
 
-def mjx_rate(world, steps: int, batch: int, movers: str = "geoms") -> tuple[float, float]:
+def mjx_rate(world, steps: int, batch: int, movers: str = "geoms", solve: str = "compact") -> tuple[float, float]:
     """(env-steps/s, compile s) of MJX on ``world`` at ``batch``, chunks of ``steps``,
-    targets and obstacles modelled as ``movers`` (``backend_mjx.mjx_model``)."""
+    targets and obstacles modelled as ``movers`` (``backend_mjx.mjx_model``), the constraint
+    solve ``compact`` (only the robots that need it, ``sim/solve_mjx.py``) or ``whole``
+    (``mjx.step``'s, over the whole batch)."""
     config = RolloutConfig(world=world.spec.name, steps=steps, chunk_steps=steps, full_rate=False)
-    best, compile_s, _ = time_chunks(MjxRollout(world, config, batch, movers), steps)
+    best, compile_s, _ = time_chunks(MjxRollout(world, config, batch, movers, compact_solve=solve == "compact"),
+                                     steps)
     return batch * steps / best, compile_s
 
 
@@ -129,6 +132,9 @@ def main() -> None:
     parser.add_argument("--movers", nargs="*", default=["geoms"], choices=mjcf.MOVERS,
                         help="targets and obstacles as world geoms (rcnav's MJX backend) and/or "
                              "as MJX's mocap bodies: one row each")
+    parser.add_argument("--solve", nargs="*", default=["compact"], choices=["compact", "whole"],
+                        help="the constraint solve only for the robots that need it (rcnav's step) and/or "
+                             "mjx.step's over the whole batch (the same bits): one row each")
     parser.add_argument("--cpu-steps", type=int, default=5000, help="steps per C rollout (x1000)")
     parser.add_argument("--stream-batch", type=int, nargs="*", default=[4096],
                         help="batch sizes of the streaming rows (none: skip them)")
@@ -154,9 +160,11 @@ def main() -> None:
         print(rows[-1], flush=True)
         for batch in args.batches:
             for movers in args.movers:
-                rate, compile_s = mjx_rate(world, args.steps, batch, movers)
-                rows.append((name, f"MJX ({device}), movers as {movers}", batch, rate, compile_s, rate / c))
-                print(rows[-1], flush=True)
+                for solve in args.solve:
+                    rate, compile_s = mjx_rate(world, args.steps, batch, movers, solve)
+                    rows.append((name, f"MJX ({device}), movers as {movers}, {solve} solve", batch, rate,
+                                 compile_s, rate / c))
+                    print(rows[-1], flush=True)
         for batch in args.stream_batch:
             raw = None
             if not args.no_stream_raw:

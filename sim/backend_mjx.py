@@ -33,6 +33,7 @@ import numpy as np
 from rcnav import mjcf
 
 from . import agent as A
+from . import solve_mjx
 from .carry import CARRY_FIELDS, BatchChunk, from_carry, to_carry
 from .config import RolloutConfig
 from .mjx_import import load_mjx
@@ -131,11 +132,14 @@ class MjxPhysics(Physics):
     for the physics step), and the step's model has them in ``geom_pos``. ``"mocap"``:
     MJX's own way, a kinematics pass after placing them, the reference of the tests.
     ``touch_sites``: the touch readings come from ``touch_mjx`` after each step (the stepped
-    model's sensor pass is off), or, None, from MJX's sensor pass."""
+    model's sensor pass is off), or, None, from MJX's sensor pass. ``physics_step``:
+    ``mjx.step`` (None) or ``solve_mjx.step`` (its solve only for the robots that need it)."""
 
-    def __init__(self, mjx, ids, m, start, ray_pass, movers: str = "geoms", touch_sites: TouchSites | None = None):
+    def __init__(self, mjx, ids, m, start, ray_pass, movers: str = "geoms", touch_sites: TouchSites | None = None,
+                 physics_step=None):
         self.mjx, self.ids, self.m, self.start, self.ray_pass = mjx, ids, m, start, ray_pass
         self.movers, self.touch_sites = movers, touch_sites
+        self.physics_step = physics_step or mjx.step
 
     def restart(self, data, state, ok):
         return jax.tree.map(lambda now, fresh: jnp.where(ok, now, fresh), (data, state), self.start)
@@ -163,7 +167,7 @@ class MjxPhysics(Physics):
         m = self.m
         if self.movers == "geoms" and len(self.ids.mocap_geom):
             m = m.replace(geom_pos=put(m.geom_pos, self.ids.mocap_geom, data.mocap_pos))
-        return sensed(self.touch_sites, self.ids, self.mjx.step(m, data))
+        return sensed(self.touch_sites, self.ids, self.physics_step(m, data))
 
 
 def sensed(touch: TouchSites | None, ids, data):
@@ -177,7 +181,12 @@ def sensed(touch: TouchSites | None, ids, data):
 class MjxRollout:
     """Compiled chunk function of one world, config and batch size."""
 
-    def __init__(self, world: SimWorld, config: RolloutConfig, batch: int, movers: str = "geoms"):
+    def __init__(self, world: SimWorld, config: RolloutConfig, batch: int, movers: str = "geoms",
+                 compact_solve: bool = True):
+        """``compact_solve``: the constraint solve of a step only for the elements that
+        need it (``solve_mjx``; the same bits as ``mjx.step``) where ``solve_mjx.compacts``
+        the model and the batch is on one device; False: ``mjx.step`` (the benchmarks'
+        reference)."""
         self.mjx = mjx = load_mjx()
         self.world, self.config, self.batch, self.movers = world, config, batch, movers
         p = world.params
@@ -193,6 +202,10 @@ class MjxRollout:
         # the batch axis is split over every visible device (when it divides evenly): the
         # elements never interact, so XLA partitions the vmapped chunk without communication
         self.sharding = batch_sharding(batch)
+        # the compacted solve gathers across the batch: one device only (split, each device
+        # would gather from the others)
+        compact = compact_solve and solve_mjx.compacts(model) and self.sharding is None
+        self.physics_step = solve_mjx.step if compact else mjx.step
         self.keys = self._spread(jax.vmap(rollout_key)(config.seed + jnp.arange(batch, dtype=jnp.uint32)))
         rays = RayCandidates.build(world.model, world.ids.robot_body,
                                    float(world.spec.robot.radius + world.spec.sensors.range),
@@ -264,7 +277,8 @@ class MjxRollout:
         return self._spread((data, state))
 
     def _step(self, m, p, start, carry, inputs):
-        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass, self.movers, self.touch_sites)
+        sim = MjxPhysics(self.mjx, self.world.ids, m, start, self.ray_pass, self.movers, self.touch_sites,
+                         self.physics_step)
         data, state, record, reset = control_step(jnp, sim, p, self.config.controller, self.points, *carry,
                                                   StepInputs(*inputs))
         return (data, state), (record, reset)

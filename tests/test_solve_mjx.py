@@ -1,0 +1,48 @@
+"""``solve_mjx.step`` (the constraint solve only for the robots that need it) against
+``mjx.step``: the same rollouts to the bit, through all three of its branches (no robot
+unsolved, a few solved apart, more than its capacity: the whole batch)."""
+
+import jax
+import numpy as np
+import pytest
+
+from rcnav.sim import solve_mjx
+from rcnav.sim.backend_mjx import MjxRollout
+from rcnav.sim.config import RolloutConfig
+from test_mjx_movers import STEERING, STEPS, movers_world
+
+pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
+
+BATCH = 16
+
+
+def run(world, compact: bool):
+    config = RolloutConfig(world="corridor_blink", steps=STEPS, chunk_steps=STEPS // 2, seed=5, start="random")
+    runner = MjxRollout(world, config, BATCH, compact_solve=compact)
+    assert (runner.physics_step is solve_mjx.step) == compact
+    carry, out = runner.initial_carry(), []
+    for start in (0, STEPS // 2):
+        carry, (full, _, resets) = runner.run_chunk(carry, start, STEPS // 2, full_rate=True,
+                                                    steering=STEERING[start:start + STEPS // 2])
+        out.append((jax.device_get(full), np.asarray(resets)))
+    return out, runner.carry_to_host(carry)
+
+
+def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
+    monkeypatch.setattr(solve_mjx, "CAPACITY_FRACTION", 1 / 8)     # capacity 2 of 16: every branch runs
+    world = movers_world()
+    assert solve_mjx.compacts(world.model) is False                # the world model keeps its sensor pass
+    (chunks_c, carry_c), (chunks_w, carry_w) = run(world, True), run(world, False)
+    for (full_c, resets_c), (full_w, resets_w) in zip(chunks_c, chunks_w):
+        np.testing.assert_array_equal(resets_c, resets_w)
+        assert full_c.keys() == full_w.keys()
+        for key in full_c:
+            np.testing.assert_array_equal(full_c[key], full_w[key], err_msg=key)
+    for a, b in zip(carry_c, carry_w):
+        for key in a:
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    # robots touching at each step (a touching robot's solve iterates): steps with none,
+    # with one or two (solved apart) and with more (the whole batch) all occur
+    touching = (np.concatenate([full["contact"] for full, _ in chunks_c], axis=1).sum(-1) > 0).sum(0)
+    assert (touching == 0).any() and ((touching >= 1) & (touching <= 2)).sum() > 20 and (touching > 2).sum() > 20, \
+        np.bincount(touching)
