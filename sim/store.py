@@ -35,7 +35,7 @@ import json
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import zarr
@@ -138,6 +138,54 @@ async def _write_all(writes: list[tuple[zarr.Array, slice, np.ndarray]]) -> None
             raise result
 
 
+def _new_arrays(root: zarr.Group, steps, chunk_steps, factor, dims, full_rate) -> dict[tuple[str, str], zarr.Array]:
+    """Creates a store's groups and arrays (``ARRAYS``) under ``root``."""
+    arrays = {}
+    groups = [("resampled", steps // factor, chunk_steps // factor)]
+    if full_rate:
+        groups.append(("full", steps, chunk_steps))
+    for group_name, length, chunk in groups:
+        group = root.create_group(group_name)
+        for name, (full_dtype, res_dtype, extra) in ARRAYS.items():
+            dtype = res_dtype if group_name == "resampled" else full_dtype
+            if not dtype:
+                continue
+            shape = (length,) + tuple(dims[d] for d in extra)
+            arrays[group_name, name] = group.create_array(
+                name, shape=shape, chunks=chunk_shape(chunk, shape), dtype=dtype,
+                fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
+                dimension_names=("time",) + extra, config=ARRAY_CONFIG,
+                attributes={"description": description(name, group_name)})
+    return arrays
+
+
+class _Layout(NamedTuple):
+    """The groups and arrays of the first store a process created for one layout (steps,
+    chunks, resampling, dimensions, full rate): their metadata files are the same for every
+    store of the layout (the root's attributes are not among them), so the next stores get
+    copies of those files and arrays on the same metadata, without zarr's ten creations
+    (22 of a store's 26 ms on the 2-core CPU; the stores' files are byte-identical to
+    zarr's own, tests/test_store_writes.py)."""
+    files: dict[str, bytes]                      # path in the store -> its zarr.json
+    arrays: dict[tuple[str, str], zarr.Array]
+
+    @classmethod
+    def of(cls, path: Path, arrays: dict[tuple[str, str], zarr.Array]) -> _Layout:
+        files = sorted({f"{g}/zarr.json" for g, _ in arrays} | {f"{g}/{n}/zarr.json" for g, n in arrays})
+        return cls({f: (path / f).read_bytes() for f in files}, dict(arrays))
+
+    def copy_to(self, path: Path, store: zarr.storage.LocalStore) -> dict[tuple[str, str], zarr.Array]:
+        for relative, content in self.files.items():
+            (path / relative).parent.mkdir(parents=True, exist_ok=True)
+            (path / relative).write_bytes(content)
+        return {(g, n): zarr.Array(zarr.AsyncArray(metadata=array.metadata, config=array.async_array.config,
+                                                   store_path=zarr.storage.StorePath(store, f"{g}/{n}")))
+                for (g, n), array in self.arrays.items()}
+
+
+_LAYOUTS: dict[tuple, _Layout] = {}
+
+
 class StoreWriter:
     """Writes one rollout store chunk by chunk.
 
@@ -183,24 +231,15 @@ class StoreWriter:
             raise _write_error(self.path, "its metadata", exc, None) from None
 
     def _create(self, meta, steps, chunk_steps, factor, dims, full_rate) -> None:
-        root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="a", zarr_format=3)
+        store = zarr.storage.LocalStore(self.path)
+        root = zarr.open_group(store, mode="a", zarr_format=3)
         root.attrs["rcnav"] = meta
-        self.arrays: dict[tuple[str, str], zarr.Array] = {}
-        groups = [("resampled", steps // factor, chunk_steps // factor)]
-        if full_rate:
-            groups.append(("full", steps, chunk_steps))
-        for group_name, length, chunk in groups:
-            group = root.create_group(group_name)
-            for name, (full_dtype, res_dtype, extra) in ARRAYS.items():
-                dtype = res_dtype if group_name == "resampled" else full_dtype
-                if not dtype:
-                    continue
-                shape = (length,) + tuple(dims[d] for d in extra)
-                self.arrays[group_name, name] = group.create_array(
-                    name, shape=shape, chunks=chunk_shape(chunk, shape), dtype=dtype,
-                    fill_value=FILL.get(name, 0), compressors=[ZstdCodec(level=3), Crc32cCodec()],
-                    dimension_names=("time",) + extra, config=ARRAY_CONFIG,
-                    attributes={"description": description(name, group_name)})
+        key = (steps, chunk_steps, factor, tuple(sorted(dims.items())), full_rate)
+        if key in _LAYOUTS:
+            self.arrays = _LAYOUTS[key].copy_to(self.path, store)
+        else:
+            self.arrays = _new_arrays(root, steps, chunk_steps, factor, dims, full_rate)
+            _LAYOUTS[key] = _Layout.of(self.path, self.arrays)
         self.committed = 0
         _write_json_atomic(self.path / MARKER, self._marker(False))
 

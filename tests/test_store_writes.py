@@ -1,5 +1,5 @@
-"""A store's chunk writes, run together on zarr's event loop, give the files of zarr's own
-one-array-at-a-time writes, byte for byte."""
+"""A store created from a copied layout, its chunk writes run together on zarr's event
+loop, gives the files of zarr's own creation and one-array-at-a-time writes, byte for byte."""
 
 from pathlib import Path
 
@@ -8,6 +8,7 @@ import pytest
 import zarr
 
 from rcnav.sim.schema import dims
+from rcnav.sim import store as store_module
 from rcnav.sim.store import StoreWriter
 
 STEPS, CHUNK, FACTOR = 600, 200, 10
@@ -29,10 +30,16 @@ def array_files(root: Path) -> dict[str, bytes]:
 
 
 @pytest.mark.parametrize("obstacles, targets", [(11, 0), (0, 3)])
-def test_chunk_writes_equal_zarrs_plain_writes(tmp_path, obstacles, targets):
+def test_chunk_writes_equal_zarrs_plain_writes(tmp_path, monkeypatch, obstacles, targets):
     kwargs = dict(steps=STEPS, chunk_steps=CHUNK, factor=FACTOR, dims=dims(obstacles, targets),
                   attrs={"test": True}, full_rate=True)
-    ours, plain = StoreWriter(tmp_path / "ours.zarr", **kwargs), StoreWriter(tmp_path / "plain.zarr", **kwargs)
+    monkeypatch.setattr(store_module, "_LAYOUTS", {})
+    StoreWriter(tmp_path / "first.zarr", **{**kwargs, "attrs": {"first": 1}}).abort()   # zarr creates the layout
+    ours = StoreWriter(tmp_path / "ours.zarr", **kwargs)               # a copy of it
+    monkeypatch.setattr(store_module, "_LAYOUTS", {})
+    plain = StoreWriter(tmp_path / "plain.zarr", **kwargs)             # zarr's own creation
+    assert (tmp_path / "ours.zarr/zarr.json").read_bytes() == (tmp_path / "plain.zarr/zarr.json").read_bytes()
+    assert array_files(tmp_path / "ours.zarr") == array_files(tmp_path / "plain.zarr")
     rng = np.random.default_rng(0)
     written = {}
     for index in range(STEPS // CHUNK):
