@@ -8,7 +8,11 @@ chunk length; their rate is the steady state, from the hand-over of the third ch
 that of the last (the first chunks carry the compilation and the stores' creation: chunk
 1 is computed while the workers still create the stores, so it and chunk 2 reach the
 writers early and would count the device's idle wait as streaming), and the time the
-last chunk's writes take after it is given separately. Prints one table, measured in one run:
+last chunk's writes take after it is given separately. The MJX rows time the second and
+third chunk of rollouts that all start at the paper's start pose: at large batches a
+transient, faster than the rate later in a rollout, when the trajectories have spread and
+some robot touches something at nearly every step (``bench/chunk_drift.py`` measures the
+rate along a rollout). Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
                             [--steps 500] [--movers geoms mocap] [--solve compact whole] [--stream-batch 4096] [--stream-chunk 10000]
