@@ -17,8 +17,10 @@ run at least once (``_unsolved``: the loop's own condition) are gathered, at mos
 ``capacity`` of them, their loops run on that small batch, and the results are gathered
 back (``searchsorted`` over the running count: gathers, no scatter). More than
 ``capacity`` unsolved elements in one step run the loop over the whole batch, as MJX
-does. Each element goes through the same iterations as in ``mjx.solve``, so the step is
-``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts).
+does. Each element goes through the same iterations as in ``mjx.solve``: on the CPU the
+step is ``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts);
+on a GPU, where MJX's last bits depend on the batch size, an element iterated in the small
+batch may differ in its last bits (not checked yet; the same command gives the same bytes).
 
 The loop's condition and body are ``mjx.solve``'s (mujoco-mjx 4.1.0, the pinned release;
 the test fails if a release changes them).
@@ -134,11 +136,14 @@ def _solve_batch(axis_size, in_batched, m, d):
         slot = jnp.maximum(rank - 1, 0)                    # each unsolved element's place in ``solved``
         return jax.tree.map(lambda s, c: jnp.where(_column(unsolved, c), s[slot], c), solved, _kept(ctx))
 
-    count = rank[-1]
-    kept = jax.lax.switch(jnp.where(count == 0, 0, jnp.where(count > capacity, 2, 1)),
-                          (nobody, apart, everyone), ctx)
+    kept = jax.lax.switch(branch(rank[-1], capacity), (nobody, apart, everyone), ctx)
     out = _finish(d, kept)
     return out, jax.tree.map(lambda _: True, out)
+
+
+def branch(unsolved: jax.Array, capacity: int) -> jax.Array:
+    """0: no element unsolved, 1: at most ``capacity`` (iterated apart), 2: more (the whole batch)."""
+    return jnp.where(unsolved == 0, 0, jnp.where(unsolved > capacity, 2, 1))
 
 
 def _column(flags, x):

@@ -30,9 +30,20 @@ def run(world, compact: bool):
 
 def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
     monkeypatch.setattr(solve_mjx, "CAPACITY_FRACTION", 1 / 8)     # capacity 2 of 16: every branch runs
+    branches = []
+    plain = solve_mjx.branch
+
+    def recorded(unsolved, capacity):                              # each step's branch, as it runs
+        index = plain(unsolved, capacity)
+        jax.debug.callback(lambda i: branches.append(int(i)), index)
+        return index
+
+    monkeypatch.setattr(solve_mjx, "branch", recorded)
     world = movers_world()
     assert solve_mjx.compacts(world.model) is False                # the world model keeps its sensor pass
     (chunks_c, carry_c), (chunks_w, carry_w) = run(world, True), run(world, False)
+    counts = np.bincount(branches, minlength=3)
+    assert counts.sum() == STEPS and (counts > 20).all(), counts  # nobody, a few apart, the whole batch
     for (full_c, resets_c), (full_w, resets_w) in zip(chunks_c, chunks_w):
         np.testing.assert_array_equal(resets_c, resets_w)
         assert full_c.keys() == full_w.keys()
@@ -41,8 +52,3 @@ def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
     for a, b in zip(carry_c, carry_w):
         for key in a:
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-    # robots touching at each step (a touching robot's solve iterates): steps with none,
-    # with one or two (solved apart) and with more (the whole batch) all occur
-    touching = (np.concatenate([full["contact"] for full, _ in chunks_c], axis=1).sum(-1) > 0).sum(0)
-    assert (touching == 0).any() and ((touching >= 1) & (touching <= 2)).sum() > 20 and (touching > 2).sum() > 20, \
-        np.bincount(touching)

@@ -35,7 +35,9 @@ def test_chunk_writes_equal_zarrs_plain_writes(tmp_path, monkeypatch, obstacles,
                   attrs={"test": True}, full_rate=True)
     monkeypatch.setattr(store_module, "_LAYOUTS", {})
     StoreWriter(tmp_path / "first.zarr", **{**kwargs, "attrs": {"first": 1}}).abort()   # zarr creates the layout
-    ours = StoreWriter(tmp_path / "ours.zarr", **kwargs)               # a copy of it
+    with monkeypatch.context() as m:                                    # a copy of it, not zarr's creation
+        m.setattr(store_module, "_new_arrays", lambda *a: pytest.fail("the layout was not copied"))
+        ours = StoreWriter(tmp_path / "ours.zarr", **kwargs)
     monkeypatch.setattr(store_module, "_LAYOUTS", {})
     plain = StoreWriter(tmp_path / "plain.zarr", **kwargs)             # zarr's own creation
     assert (tmp_path / "ours.zarr/zarr.json").read_bytes() == (tmp_path / "plain.zarr/zarr.json").read_bytes()
