@@ -17,6 +17,7 @@ import argparse
 import time
 
 import jax
+import numpy as np
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 from rollout import parse_with_kernels
 
@@ -30,6 +31,16 @@ def timed(runner: MjxRollout, carry, start: int, steps: int):
     carry, out = runner.run_chunk(carry, start, steps, full_rate=False)
     jax.block_until_ready(out)
     return carry, time.perf_counter() - t0
+
+
+def same_end(ends: dict) -> str:
+    """Whether the solves left every element at the same pose (bit for bit), when both ran."""
+    if len(ends) < 2:
+        return ""
+    a, b = ends.values()
+    moved = np.any(a != b, axis=-1)
+    return (f"; the final qpos of the two solves: {'the same bits' if not moved.any() else 'NOT the same bits'} "
+            f"({int(moved.sum())} of {len(moved)} elements differ, largest difference {float(np.abs(a - b).max()):.3g})")
 
 
 def main() -> None:
@@ -49,7 +60,7 @@ def main() -> None:
     config = RolloutConfig(world=args.world, steps=total, chunk_steps=args.steps, full_rate=False,
                            start=args.start)
     plan = [(args.steps, k == 0) for k in range(args.chunks)] + [(args.long, k == 0) for k in range(3 if args.long else 0)]
-    seconds = {}
+    seconds, ends = {}, {}
     for solve in args.solve:
         runner = MjxRollout(world, config, args.batch, compact_solve=solve == "compact")
         carry, start, seconds[solve] = runner.initial_carry(), 0, []
@@ -58,9 +69,11 @@ def main() -> None:
             seconds[solve].append(s)
             print(solve, start, length, f"{args.batch * length / s:,.0f}", flush=True)
             start += length
+        ends[solve] = jax.device_get(carry[0].qpos)
     lines = [f"{args.world}, batch {args.batch:,}, {args.start} starts, {jax.devices()[0].device_kind}, jax {jax.__version__}; "
              "env-steps/s of each chunk against the step it starts at (a chunk length's first chunk compiles); "
-             "solve: compact = the constraint solve only for the robots that need it, whole = mjx.step's", "",
+             "solve: compact = the constraint solve only for the robots that need it, whole = mjx.step's"
+             + same_end(ends), "",
              "| first step | chunk steps | " + " | ".join(f"{s} s | {s} env-steps/s" for s in args.solve) + " |",
              "|---:|---:|" + "---:|---:|" * len(args.solve)]
     first = 0
