@@ -40,7 +40,8 @@ def same_end(ends: dict) -> str:
     a, b = ends.values()
     moved = np.any(a != b, axis=-1)
     return (f"; the final qpos of the two solves: {'the same bits' if not moved.any() else 'NOT the same bits'} "
-            f"({int(moved.sum())} of {len(moved)} elements differ, largest difference {float(np.abs(a - b).max()):.3g})")
+            f"({int(moved.sum())} of {len(moved)} elements differ, "
+            f"largest difference {float(np.abs(a - b).max()):.3g})")
 
 
 def main() -> None:
@@ -59,7 +60,8 @@ def main() -> None:
     total = args.steps * args.chunks + 3 * args.long
     config = RolloutConfig(world=args.world, steps=total, chunk_steps=args.steps, full_rate=False,
                            start=args.start)
-    plan = [(args.steps, k == 0) for k in range(args.chunks)] + [(args.long, k == 0) for k in range(3 if args.long else 0)]
+    plan = ([(args.steps, k == 0) for k in range(args.chunks)]
+            + [(args.long, k == 0) for k in range(3 if args.long else 0)])
     seconds, ends = {}, {}
     for solve in args.solve:
         runner = MjxRollout(world, config, args.batch, compact_solve=solve == "compact")
@@ -70,7 +72,8 @@ def main() -> None:
             print(solve, start, length, f"{args.batch * length / s:,.0f}", flush=True)
             start += length
         ends[solve] = jax.device_get(carry[0].qpos)
-    lines = [f"{args.world}, batch {args.batch:,}, {args.start} starts, {jax.devices()[0].device_kind}, jax {jax.__version__}; "
+    lines = [f"{args.world}, batch {args.batch:,}, {args.start} starts, {jax.devices()[0].device_kind}, "
+             f"jax {jax.__version__}; "
              "env-steps/s of each chunk against the step it starts at (a chunk length's first chunk compiles); "
              "solve: compact = the constraint solve only for the robots that need it, whole = mjx.step's"
              + same_end(ends), "",

@@ -15,7 +15,8 @@ some robot touches something at nearly every step (``bench/chunk_drift.py`` meas
 rate along a rollout). Prints one table, measured in one run:
 
     python bench/rollout.py [--worlds maze64 maze64_moving] [--batches 1 256 4096 16384 65536]
-                            [--steps 500] [--movers geoms mocap] [--solve compact whole] [--stream-batch 4096] [--stream-chunk 10000]
+                            [--steps 500] [--movers geoms mocap] [--solve compact whole]
+                            [--stream-batch 4096] [--stream-chunk 10000] [--no-stream-raw]
                             [--stream-chunks 5] [--out bench/results/rollout-<card>.md]
 """
 
