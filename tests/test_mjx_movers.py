@@ -15,6 +15,7 @@ import pytest
 from rcnav.mjcf import compile_model, load_world, model_ids
 from rcnav.mjcf.spec import ObstacleSpec
 from rcnav.mjcf.world import LS_ITERATIONS, mocap_geoms
+from rcnav.sim import solve_mjx
 from rcnav.sim.backend_mjx import MjxRollout, mjx_model
 from rcnav.sim.config import RolloutConfig
 from rcnav.sim.mjx_import import load_mjx
@@ -36,9 +37,13 @@ def movers_world():
     return make_world(dataclasses.replace(spec, name="corridor_movers", obstacles=spec.obstacles + (patrol,)))
 
 
-def run(world, movers: str, ls_iterations: int | None = None):
-    config = RolloutConfig(world="corridor_blink", steps=STEPS, chunk_steps=STEPS // 2, seed=3, start="random")
-    runner = MjxRollout(world, config, 8, movers=movers)
+def run(world, movers: str, ls_iterations: int | None = None, *, seed: int = 3, batch: int = 8,
+        compact_solve: bool = True):
+    """Two chunks of ``STEPS // 2`` open-loop steps of a batch from random starts: (full-rate
+    records and resets of each chunk, the carries after them)."""
+    config = RolloutConfig(world="corridor_blink", steps=STEPS, chunk_steps=STEPS // 2, seed=seed, start="random")
+    runner = MjxRollout(world, config, batch, movers=movers, compact_solve=compact_solve)
+    assert (runner.physics_step is solve_mjx.step) == (compact_solve and solve_mjx.compacts(mjx_model(world, movers)))
     if ls_iterations is not None:      # the same model with another line-search cap
         runner.model = runner.model.replace(opt=runner.model.opt.replace(ls_iterations=ls_iterations))
     carry, out = runner.initial_carry(), []

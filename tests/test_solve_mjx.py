@@ -7,25 +7,11 @@ import numpy as np
 import pytest
 
 from rcnav.sim import solve_mjx
-from rcnav.sim.backend_mjx import MjxRollout
-from rcnav.sim.config import RolloutConfig
-from test_mjx_movers import STEERING, STEPS, movers_world
+from test_mjx_movers import STEPS, movers_world, run
 
 pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
 BATCH = 16
-
-
-def run(world, compact: bool):
-    config = RolloutConfig(world="corridor_blink", steps=STEPS, chunk_steps=STEPS // 2, seed=5, start="random")
-    runner = MjxRollout(world, config, BATCH, compact_solve=compact)
-    assert (runner.physics_step is solve_mjx.step) == compact
-    carry, out = runner.initial_carry(), []
-    for start in (0, STEPS // 2):
-        carry, (full, _, resets) = runner.run_chunk(carry, start, STEPS // 2, full_rate=True,
-                                                    steering=STEERING[start:start + STEPS // 2])
-        out.append((jax.device_get(full), np.asarray(resets)))
-    return out, runner.carry_to_host(carry)
 
 
 def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
@@ -41,7 +27,8 @@ def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
     monkeypatch.setattr(solve_mjx, "branch", recorded)
     world = movers_world()
     assert solve_mjx.compacts(world.model) is False                # the world model keeps its sensor pass
-    (chunks_c, carry_c), (chunks_w, carry_w) = run(world, True), run(world, False)
+    (chunks_c, carry_c), (chunks_w, carry_w) = (run(world, "geoms", seed=5, batch=BATCH, compact_solve=c)
+                                                for c in (True, False))
     counts = np.bincount(branches, minlength=3)
     assert counts.sum() == STEPS and (counts > 20).all(), counts  # nobody, a few apart, the whole batch
     for (full_c, resets_c), (full_w, resets_w) in zip(chunks_c, chunks_w):
