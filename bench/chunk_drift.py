@@ -19,7 +19,7 @@ import time
 import jax
 import numpy as np
 from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
-from rollout import parse_with_kernels
+from rollout import SOLVES, parse_with_kernels
 
 from rcnav.sim.backend_mjx import MjxRollout
 from rcnav.sim.config import RolloutConfig
@@ -53,7 +53,7 @@ def main() -> None:
     parser.add_argument("--long", type=int, default=5000, help="then three chunks of this length (0: none)")
     parser.add_argument("--start", default="paper", choices=["paper", "random"],
                         help="every element from the paper's start pose, or each from its own (sim.start)")
-    parser.add_argument("--solve", nargs="*", default=["compact", "whole"], choices=["compact", "whole"])
+    parser.add_argument("--solve", nargs="*", default=list(SOLVES), choices=SOLVES)
     parser.add_argument("--out")
     args = parse_with_kernels(parser)
     world = make_world(args.world)

@@ -43,6 +43,8 @@ from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as
 
 
 _WORLDS: dict = {}
+# the constraint solves a run can time (MjxRollout's compact_solve: True / False)
+SOLVES = ("compact", "whole")
 
 
 def _c_rollout(args) -> int:
@@ -137,7 +139,7 @@ def main() -> None:
     parser.add_argument("--movers", nargs="*", default=["geoms"], choices=mjcf.MOVERS,
                         help="targets and obstacles as world geoms (rcnav's MJX backend) and/or "
                              "as MJX's mocap bodies: one row each")
-    parser.add_argument("--solve", nargs="*", default=["compact"], choices=["compact", "whole"],
+    parser.add_argument("--solve", nargs="*", default=["compact"], choices=SOLVES,
                         help="the constraint solve only for the robots that need it (rcnav's step) and/or "
                              "mjx.step's over the whole batch (the same bits): one row each")
     parser.add_argument("--cpu-steps", type=int, default=5000, help="steps per C rollout (x1000)")
