@@ -33,7 +33,7 @@ from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as
 from rcnav.sim.backend_c import rollout_c_batch
 from rcnav.sim.batch_store import BatchStoreWriter
 from rcnav.sim.config import RolloutConfig
-from rcnav.sim.generate import _writer_kwargs, store_name
+from rcnav.sim.generate import _writer_kwargs, spec_json, store_name
 from rcnav.sim.world import make_world
 
 # maze64_moving at batch 65,536 on one H100, movers as geoms (bench/results/rollout-h100-levers.md)
@@ -56,7 +56,8 @@ def time_writers(world_name: str, data: dict, carry: dict, stores: int, chunk_st
                            full_rate=False)
     rows = chunk_steps // config.resample_factor
     resampled = {k: np.broadcast_to(v[:rows], (stores,) + v[:rows].shape) for k, v in data.items()}
-    requests = [(root / store_name(world_name, s), _writer_kwargs(world, config, "mjx", True))
+    spec = spec_json(world)
+    requests = [(root / store_name(world_name, s), _writer_kwargs(world, config, "mjx", True, spec))
                 for s in range(stores)]
     t0 = time.perf_counter()
     writer = BatchStoreWriter(requests, workers)

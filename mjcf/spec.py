@@ -16,6 +16,7 @@ right). Every other coordinate in the file (event lines, obstacles) is in metres
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from pathlib import Path
@@ -115,11 +116,11 @@ class WorldSpec:
     def cells(self, char: str) -> list[tuple[int, int]]:
         return [(r, c) for r, line in enumerate(self.layout) for c, ch in enumerate(line) if ch == char]
 
-    @property
+    @functools.cached_property        # frozen fields: computed once (asdict and eq see fields only)
     def location_points(self) -> tuple[tuple[float, float], ...]:
         return tuple(self.cell_centre(r, c) for r, c in self.cells(LOCATION))
 
-    @property
+    @functools.cached_property
     def target_points(self) -> tuple[tuple[float, float], ...]:
         return tuple(self.cell_centre(r, c) for r, c in self.cells(TARGET))
 

@@ -25,37 +25,31 @@ from typing import Any
 import numpy as np
 
 from .processes import cpu_children
-from .store import StoreWriter
+from .store import align_stores, finish_stores, open_stores, write_chunks
 
 
 class _Shard:
     """The writers of one contiguous range of batch elements."""
 
     def __init__(self, requests: list[tuple[str, dict]]):
-        self.writers: list[StoreWriter] = []
-        try:
-            for path, kwargs in requests:
-                self.writers.append(StoreWriter(path, **kwargs))
-        except BaseException:
-            self.abort()
-            raise
+        self.writers = open_stores(requests)
 
     def committed(self) -> list[int]:
         return [w.committed for w in self.writers]
 
     def align(self, done: int) -> list[dict | None]:
         """Carries at ``done`` committed steps, rewinding the stores that are one chunk ahead."""
-        return [w.carry if w.committed == done else w.rewind(done) for w in self.writers]
+        return align_stores(self.writers, done)
 
     def write_chunk(self, index: int, resampled: dict, full: dict | None, carries: list, resets: list):
-        for b, writer in enumerate(self.writers):
-            writer.write_chunk(index, {k: v[b] for k, v in resampled.items()},
-                               None if full is None else {k: v[b] for k, v in full.items()},
-                               carries[b], resets[b])
+        """The chunk into every store of the shard, as one group commit (``store.write_chunks``)."""
+        write_chunks(self.writers, [
+            (index, {k: v[b] for k, v in resampled.items()},
+             None if full is None else {k: v[b] for k, v in full.items()}, carries[b], resets[b])
+            for b in range(len(self.writers))])
 
     def finish(self) -> None:
-        for writer in self.writers:
-            writer.finish()
+        finish_stores(self.writers)
 
     def abort(self) -> None:
         for writer in self.writers:

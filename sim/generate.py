@@ -61,20 +61,28 @@ def code_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
-def store_attrs(world: SimWorld, config: RolloutConfig, backend: str) -> dict:
-    spec = json.loads(json.dumps(dataclasses.asdict(world.spec)))
-    return {"config": config.to_dict(), "world": spec, "seed": config.seed, "backend": backend,
+def spec_json(world: SimWorld) -> dict:
+    """The world's spec as plain JSON data, as stores record it."""
+    return json.loads(json.dumps(dataclasses.asdict(world.spec)))
+
+
+def store_attrs(world: SimWorld, config: RolloutConfig, backend: str, spec: dict | None = None) -> dict:
+    """A rollout store's ``rcnav`` attributes; ``spec``: ``spec_json(world)``, computed once by
+    callers that write many stores of one world (it is most of the cost)."""
+    return {"config": config.to_dict(), "world": spec_json(world) if spec is None else spec,
+            "seed": config.seed, "backend": backend,
             "start_pose": start_pose(world.spec, config.seed, config.start).tolist(),   # x, y [m], heading [rad]
             "versions": versions(), "code": code_fingerprint(),
             "n_locations": len(world.spec.location_points), "n_events": len(world.spec.events)}
 
 
-def _writer_kwargs(world: SimWorld, config: RolloutConfig, backend: str, overwrite: bool) -> dict:
-    """``StoreWriter`` arguments of a rollout store."""
+def _writer_kwargs(world: SimWorld, config: RolloutConfig, backend: str, overwrite: bool,
+                   spec: dict | None = None) -> dict:
+    """``StoreWriter`` arguments of a rollout store (``spec``: as for ``store_attrs``)."""
     p = world.params
     return dict(steps=config.steps, chunk_steps=config.chunk_steps, factor=config.resample_factor,
                 dims=schema_dims(p.obstacle_p0.shape[0], p.target_xy.shape[0]),
-                attrs=store_attrs(world, config, backend), full_rate=config.full_rate, overwrite=overwrite)
+                attrs=store_attrs(world, config, backend, spec), full_rate=config.full_rate, overwrite=overwrite)
 
 
 def store_name(world: str, seed: int) -> str:
@@ -145,7 +153,8 @@ def _write_batch(world: SimWorld, config: RolloutConfig, paths: list[Path], back
     batch = len(paths)
     configs = [dataclasses.replace(config, seed=config.seed + b) for b in range(batch)]
     fresh = not any(p.exists() for p in paths)
-    stores = BatchStoreWriter([(p, _writer_kwargs(world, c, backend, overwrite))
+    spec = spec_json(world)
+    stores = BatchStoreWriter([(p, _writer_kwargs(world, c, backend, overwrite, spec))
                                for c, p in zip(configs, paths)], writers)
     try:
         if fresh:        # nothing to resume: the rollouts start while the workers create the stores

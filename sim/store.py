@@ -18,6 +18,13 @@ file and ``os.replace``: a chunk counts only once the marker names it, so a writ
 killed half way leaves a store whose committed part is intact. A second writer
 finds the lock taken and refuses.
 
+Durability (power loss, not only a killed process) is a group commit: the chunk files and
+the carry of every store written together (``write_chunks``: one batch shard's stores) are
+flushed by one ``os.sync`` before any of their markers is rewritten, and the markers by a
+second before the carries they no longer name are removed; so a store on disk names only
+chunks and a carry that are on disk, for one or thousands of stores at two syncs (one
+``fsync`` per file cost a third of a writer's time at a batch of 4,096 on an H100 host).
+
 Resuming: with each commit the writer saves the rollout's carry (physics state,
 keys, controller and obstacle state) next to the marker. Opening an incomplete store
 with the same metadata (the same command, world and code fingerprint) resumes it from the last
@@ -89,12 +96,16 @@ def _write_error(path: Path, what: str, exc: OSError, committed: int | None) -> 
 
 
 def _write_json_atomic(path: Path, data: dict) -> None:
+    """Replaces ``path`` whole (never half written); durable after the next ``sync_to_disk``."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as f:
         json.dump(data, f, sort_keys=True, indent=1)
-        f.flush()
-        os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def sync_to_disk() -> None:
+    """Makes every write so far durable: the sync point of the stores' group commits."""
+    os.sync()
 
 
 def read_marker(path: str | Path) -> dict:
@@ -196,10 +207,13 @@ class StoreWriter:
       attrs: JSON-able metadata stored under ``attrs["rcnav"]``.
       full_rate: also write the ``full/`` group.
       overwrite: replace an existing store (otherwise refuse).
+      sync: make the new store durable before returning; ``open_stores`` passes False and
+        syncs once for all its stores.
     """
 
     def __init__(self, path: str | Path, *, steps: int, chunk_steps: int, factor: int,
-                 dims: dict[str, int], attrs: dict[str, Any], full_rate: bool, overwrite: bool = False):
+                 dims: dict[str, int], attrs: dict[str, Any], full_rate: bool, overwrite: bool = False,
+                 sync: bool = True):
         self.path = Path(path)
         self.steps, self.chunk_steps, self.factor = steps, chunk_steps, factor
         self.full_rate = full_rate
@@ -225,6 +239,8 @@ class StoreWriter:
         self._lock()
         try:
             self._create(meta, steps, chunk_steps, factor, dims, full_rate)
+            if sync:
+                sync_to_disk()
         except OSError as exc:       # a store that never committed anything: nothing to keep
             self._unlock()
             shutil.rmtree(self.path, ignore_errors=True)
@@ -241,7 +257,7 @@ class StoreWriter:
             self.arrays = _new_arrays(root, steps, chunk_steps, factor, dims, full_rate)
             _LAYOUTS[key] = _Layout.of(self.path, self.arrays)
         self.committed = 0
-        _write_json_atomic(self.path / MARKER, self._marker(False))
+        _write_json_atomic(self.path / MARKER, self._marker(0, [], False))
 
     def _resume(self, meta: dict) -> None:
         """Re-opens an incomplete store written by the same command, at its last commit."""
@@ -291,20 +307,32 @@ class StoreWriter:
         fcntl.flock(self._lock_file, fcntl.LOCK_UN)
         self._lock_file.close()
 
-    def _marker(self, complete: bool, carry: str | None = None) -> dict:
-        out = {"committed_steps": self.committed, "steps": self.steps, "chunk_steps": self.chunk_steps,
-               "complete": complete, "schema_version": SCHEMA_VERSION,
-               "physics_resets": self.physics_resets}
+    def _marker(self, committed: int, physics_resets: list[int], complete: bool, carry: str | None = None) -> dict:
+        out = {"committed_steps": committed, "steps": self.steps, "chunk_steps": self.chunk_steps,
+               "complete": complete, "schema_version": SCHEMA_VERSION, "physics_resets": physics_resets}
         if carry:
             out["carry"] = carry
         return out
+
+    def _stage_marker(self, committed: int, physics_resets: list[int], complete: bool,
+                      carry: str | None = None) -> None:
+        """Writes the marker of a commit to come as a temporary file, which ``_publish``
+        renames once a sync has put it and what it names on disk."""
+        self._pending = (committed, physics_resets)
+        with open(self.path / (MARKER + ".tmp"), "w") as f:
+            json.dump(self._marker(committed, physics_resets, complete, carry), f, sort_keys=True, indent=1)
+
+    def _publish(self) -> None:
+        os.replace(self.path / (MARKER + ".tmp"), self.path / MARKER)
+        self.committed, self.physics_resets = self._pending
 
     def _carry_files(self) -> list[Path]:
         return sorted(self.path.glob("rcnav_carry_*.npz"))
 
     def write_chunk(self, index: int, resampled: dict[str, np.ndarray], full: dict[str, np.ndarray] | None,
                     carry: dict[str, np.ndarray] | None = None, resets: list[int] = ()):
-        """Writes chunk ``index`` of every array, saves the carry after it, then commits both.
+        """Writes chunk ``index`` of every array, saves the carry after it, then commits both
+        (``write_chunks`` for this store alone).
 
         ``resets``: steps of this chunk at which the physics guard reset the rollout.
 
@@ -312,12 +340,10 @@ class StoreWriter:
           StoreWriteError: the system refused a write (disk full, ...); the store keeps its
             earlier commits and resumes from them.
         """
-        try:
-            self._write_chunk(index, resampled, full, carry, resets)
-        except OSError as exc:
-            raise _write_error(self.path, f"chunk {index}", exc, self.committed) from None
+        write_chunks([self], [(index, resampled, full, carry, resets)])
 
-    def _write_chunk(self, index, resampled, full, carry, resets) -> None:
+    def _stage(self, index, resampled, full, carry, resets) -> None:
+        """Writes chunk ``index`` of every array and the carry after it; commits nothing."""
         start = index * self.chunk_steps
         if start != self.committed:
             raise StoreError(f"store {str(self.path)!r}: chunk {index} out of order "
@@ -335,48 +361,47 @@ class StoreWriter:
                 writes.append((array, slice(lo, lo + n), np.asarray(data, dtype=array.dtype)))
         sync(_write_all(writes))
         name = None
-        if carry is not None:
+        if carry is not None:     # named by no marker until the commit: a torn file is never read
             name = CARRY.format(index)
-            tmp = self.path / (name + ".tmp")
-            with open(tmp, "wb") as f:
+            with open(self.path / name, "wb") as f:
                 np.savez(f, **carry)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path / name)
-        self.committed = start + length
-        self.physics_resets = [s for s in self.physics_resets if s < start] + [int(s) for s in resets]
-        _write_json_atomic(self.path / MARKER, self._marker(False, name))
+        self._stage_marker(start + length, [s for s in self.physics_resets if s < start] + [int(s) for s in resets],
+                           False, name)
+
+    def _prune(self) -> None:
         for old in self._carry_files()[:-2]:     # the last two: a batch may rewind one chunk
             old.unlink()
 
-    def rewind(self, committed_steps: int) -> dict[str, np.ndarray] | None:
-        """Steps back to an earlier commit whose carry is still kept; returns that carry
-        (None when rewinding to the start)."""
+    def _stage_rewind(self, committed_steps: int) -> dict[str, np.ndarray] | None:
+        """Stages the marker of an earlier commit whose carry is still kept (``align_stores``);
+        returns that carry (None when rewinding to the start)."""
         carry, name = None, None
         if committed_steps:
             name = CARRY.format(committed_steps // self.chunk_steps - 1)
             with np.load(self.path / name) as f:
                 carry = {k: f[k] for k in f.files}
-        self.committed = committed_steps
-        self.physics_resets = [s for s in self.physics_resets if s < committed_steps]
-        _write_json_atomic(self.path / MARKER, self._marker(False, name))
+        self._stage_marker(committed_steps, [s for s in self.physics_resets if s < committed_steps], False, name)
         return carry
 
     def finish(self) -> None:
+        """Writes the final attributes (physics resets, exploration figures) and marks the
+        store complete (``finish_stores`` for this store alone)."""
+        finish_stores([self])
+
+    def _stage_finish(self) -> None:
         if self.committed != self.steps:
             raise StoreError(f"store {str(self.path)!r}: finished after {self.committed} of {self.steps} steps")
-        try:
-            root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
-            meta = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
-            if all(("resampled", k) in self.arrays for k in ("location", "pose", "contact")):
-                from .exploration import exploration_figures
-                meta["exploration"] = exploration_figures(
-                    *(self.arrays["resampled", k][:] for k in ("location", "pose", "contact")),
-                    int(meta.get("n_locations", 0)), factor=self.factor)
-            root.attrs["rcnav"] = meta
-            _write_json_atomic(self.path / MARKER, self._marker(True))
-        except OSError as exc:
-            raise _write_error(self.path, "its completion", exc, self.committed) from None
+        root = zarr.open_group(zarr.storage.LocalStore(self.path), mode="r+")
+        meta = {**root.attrs["rcnav"], "physics_resets": self.physics_resets}
+        if all(("resampled", k) in self.arrays for k in ("location", "pose", "contact")):
+            from .exploration import exploration_figures
+            meta["exploration"] = exploration_figures(
+                *(self.arrays["resampled", k][:] for k in ("location", "pose", "contact")),
+                int(meta.get("n_locations", 0)), factor=self.factor)
+        root.attrs["rcnav"] = meta
+        self._stage_marker(self.committed, self.physics_resets, True)
+
+    def _release(self) -> None:
         for old in self._carry_files():
             old.unlink()
         self._unlock()
@@ -385,6 +410,78 @@ class StoreWriter:
         """Releases the lock, leaving the committed part as it is."""
         if not self._lock_file.closed:
             self._unlock()
+
+
+def _each(writers: list[StoreWriter], step, what) -> None:
+    """``step(writer)`` for every store, an OS refusal reported as the store's ``StoreWriteError``."""
+    for w in writers:
+        try:
+            step(w)
+        except OSError as exc:
+            raise _write_error(w.path, what, exc, w.committed) from None
+
+
+def open_stores(requests: list[tuple[str | Path, dict]]) -> list[StoreWriter]:
+    """``StoreWriter(path, **kwargs)`` for every request, made durable by one sync; a failure
+    releases the stores already opened."""
+    writers: list[StoreWriter] = []
+    try:
+        for path, kwargs in requests:
+            writers.append(StoreWriter(path, **kwargs, sync=False))
+        sync_to_disk()
+    except BaseException:
+        for w in writers:
+            w.abort()
+        raise
+    return writers
+
+
+def _group_commit(writers: list[StoreWriter], what: str) -> None:
+    """Publishes the staged markers of ``writers`` after one sync has put them, and all that
+    they name, on disk: a power loss leaves every store at its last or its new commit."""
+    sync_to_disk()
+    _each(writers, StoreWriter._publish, what)
+
+
+def write_chunks(writers: list[StoreWriter], chunks: list[tuple]) -> None:
+    """Writes and commits one chunk into each store (``chunks``: per store, the arguments of
+    ``StoreWriter.write_chunk``) as one group commit: the chunk files, carries and markers
+    (as temporary files) of all, one sync, the markers renamed into place; then the carries
+    no longer needed are removed (two are kept: the last synced marker names one of them).
+    The new markers are on disk at the next sync. A store that cannot be written keeps its
+    earlier commits (and the chunk is committed in none of them)."""
+    for w, chunk in zip(writers, chunks):
+        try:
+            w._stage(*chunk)
+        except OSError as exc:
+            raise _write_error(w.path, f"chunk {chunk[0]}", exc, w.committed) from None
+    _group_commit(writers, "its commit marker")
+    _each(writers, StoreWriter._prune, "its old carries")
+
+
+def align_stores(writers: list[StoreWriter], done: int) -> list[dict | None]:
+    """Puts every store at ``done`` committed steps (a batch's stores may be one chunk apart
+    after a kill) as one group commit; returns their carries there."""
+    carries = []
+    for w in writers:
+        try:
+            carries.append(w.carry if w.committed == done else w._stage_rewind(done))
+        except OSError as exc:
+            raise _write_error(w.path, "its rewind", exc, w.committed) from None
+    _group_commit([w for w in writers if w.committed != done], "its rewind")
+    sync_to_disk()
+    return carries
+
+
+def finish_stores(writers: list[StoreWriter]) -> None:
+    """Finishes stores as one group commit: their final attributes and complete markers, one
+    sync, the markers renamed, a second sync (complete on disk when this returns); then their
+    carries are removed and their locks released."""
+    _each(writers, StoreWriter._stage_finish, "its completion")
+    _group_commit(writers, "its completion")
+    sync_to_disk()
+    for w in writers:
+        w._release()
 
 
 LABELS = ("event", "location")
@@ -422,6 +519,7 @@ def write_label_store(path: str | Path, inputs: np.ndarray, labels: dict[str, np
                            )[:] = data.astype(dtype)
     _write_json_atomic(tmp / MARKER, {"committed_steps": n, "steps": n, "chunk_steps": n, "complete": True,
                                       "schema_version": SCHEMA_VERSION, "physics_resets": []})
+    sync_to_disk()            # the new store is on disk before it replaces the old one
     if path.exists():
         shutil.rmtree(path)
     os.replace(tmp, path)

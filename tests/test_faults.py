@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 import zarr
 
-import rcnav.sim.store as store_module
 from rcnav.analysis.cli import main
 from rcnav.sim.check import check_store
 from rcnav.sim.config import RolloutConfig
@@ -48,7 +47,7 @@ def reference(tmp_path_factory):
 @contextlib.contextmanager
 def disk_full(monkeypatch, chunk: int, after_writes: int):
     """Zarr's writes fail with ENOSPC from the ``after_writes``-th write of chunk ``chunk`` on."""
-    real_set, real_chunk = zarr.storage.LocalStore.set, StoreWriter._write_chunk
+    real_set, real_chunk = zarr.storage.LocalStore.set, StoreWriter._stage
     state = {"chunk": -1, "writes": 0}
 
     def tracked(self, index, *args, **kwargs):
@@ -62,11 +61,11 @@ def disk_full(monkeypatch, chunk: int, after_writes: int):
                 raise OSError(errno.ENOSPC, "No space left on device", key)
         return await real_set(self, key, value)
 
-    monkeypatch.setattr(StoreWriter, "_write_chunk", tracked)
+    monkeypatch.setattr(StoreWriter, "_stage", tracked)
     monkeypatch.setattr(zarr.storage.LocalStore, "set", failing)
     yield
     monkeypatch.setattr(zarr.storage.LocalStore, "set", real_set)
-    monkeypatch.setattr(StoreWriter, "_write_chunk", real_chunk)
+    monkeypatch.setattr(StoreWriter, "_stage", real_chunk)
 
 
 @pytest.mark.parametrize("after_writes", [1, 7])
@@ -86,21 +85,19 @@ def test_disk_full_mid_chunk_keeps_the_commits_and_resumes(tmp_path, reference, 
 
 def test_disk_full_at_the_commit_marker_keeps_the_last_commit(tmp_path, reference, monkeypatch, capsys):
     out = tmp_path / "marker.zarr"
-    real = store_module._write_json_atomic
-    calls = {"n": 0}
+    real = StoreWriter._stage_marker
 
-    def failing(path, data):
-        if data.get("committed_steps") == 3000:    # the commit of chunk 2: half a temporary file
-            path.with_name(path.name + ".tmp").write_text('{"committed_st')
-            raise OSError(errno.ENOSPC, "No space left on device", str(path))
-        calls["n"] += 1
-        return real(path, data)
+    def failing(self, committed, *args):
+        if committed == 3000:    # the commit of chunk 2: half a temporary file
+            (self.path / (MARKER + ".tmp")).write_text('{"committed_st')
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path / MARKER))
+        return real(self, committed, *args)
 
-    monkeypatch.setattr(store_module, "_write_json_atomic", failing)
+    monkeypatch.setattr(StoreWriter, "_stage_marker", failing)
     assert main(GEN + ["--out", str(out)]) == 2
     assert "disk full" in capsys.readouterr().err
     assert json.loads((out / MARKER).read_text())["committed_steps"] == 2000
-    monkeypatch.setattr(store_module, "_write_json_atomic", real)
+    monkeypatch.setattr(StoreWriter, "_stage_marker", real)
     assert main(GEN + ["--out", str(out)]) == 0
     assert digest(out) == digest(reference)
 
