@@ -47,6 +47,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import zarr
 from zarr.codecs import Crc32cCodec, ZstdCodec
+from zarr.core.buffer import default_buffer_prototype
+from zarr.core.group import GroupMetadata
 from zarr.core.sync import sync
 
 from rcnav.errors import RcnavError
@@ -197,6 +199,13 @@ class _Layout(NamedTuple):
 _LAYOUTS: dict[tuple, _Layout] = {}
 
 
+def _group_json(attributes: dict) -> bytes:
+    """A zarr v3 group's zarr.json with these attributes, as zarr writes it (its own
+    serializer, without the event-loop round trips of opening a group and setting attributes:
+    half of a copied store's creation)."""
+    return GroupMetadata(attributes=attributes).to_buffer_dict(default_buffer_prototype())["zarr.json"].to_bytes()
+
+
 class StoreWriter:
     """Writes one rollout store chunk by chunk.
 
@@ -248,12 +257,13 @@ class StoreWriter:
 
     def _create(self, meta, steps, chunk_steps, factor, dims, full_rate) -> None:
         store = zarr.storage.LocalStore(self.path)
-        root = zarr.open_group(store, mode="a", zarr_format=3)
-        root.attrs["rcnav"] = meta
         key = (steps, chunk_steps, factor, tuple(sorted(dims.items())), full_rate)
         if key in _LAYOUTS:
+            (self.path / "zarr.json").write_bytes(_group_json({"rcnav": meta}))
             self.arrays = _LAYOUTS[key].copy_to(self.path, store)
         else:
+            root = zarr.open_group(store, mode="a", zarr_format=3)
+            root.attrs["rcnav"] = meta
             self.arrays = _new_arrays(root, steps, chunk_steps, factor, dims, full_rate)
             _LAYOUTS[key] = _Layout.of(self.path, self.arrays)
         self.committed = 0
