@@ -18,12 +18,14 @@ file and ``os.replace``: a chunk counts only once the marker names it, so a writ
 killed half way leaves a store whose committed part is intact. A second writer
 finds the lock taken and refuses.
 
-Durability (power loss, not only a killed process) is a group commit: the chunk files and
-the carry of every store written together (``write_chunks``: one batch shard's stores) are
-flushed by one ``os.sync`` before any of their markers is rewritten, and the markers by a
-second before the carries they no longer name are removed; so a store on disk names only
-chunks and a carry that are on disk, for one or thousands of stores at two syncs (one
-``fsync`` per file cost a third of a writer's time at a batch of 4,096 on an H100 host).
+Durability (power loss, not only a killed process) is a group commit: the stores written
+together (``write_chunks``: one batch shard's stores) write their chunk files, carries and
+new markers (as temporary files), one ``os.sync`` puts all of it on disk, and only then are
+the markers renamed into place (those renames reach the disk with the next sync; two
+carries are kept, so the last synced marker's carry is always there). A store on disk thus
+never names a chunk or a carry that is not on disk, at one sync per chunk for one or
+thousands of stores (one ``fsync`` per file cost a third of a writer's time at a batch of
+4,096 on an H100 host: bench/results/group-commit-h100-host.md).
 
 Resuming: with each commit the writer saves the rollout's carry (physics state,
 keys, controller and obstacle state) next to the marker. Opening an incomplete store

@@ -24,6 +24,7 @@ from rcnav.analysis.cli import main
 from rcnav.sim.check import check_store
 from rcnav.sim.config import RolloutConfig
 from rcnav.sim.dataset import open_dataset
+from rcnav.sim import store as store_module
 from rcnav.sim.store import MARKER, StoreError, StoreWriteError, StoreWriter
 
 pytestmark = pytest.mark.slow      # not in the fast subset (-m 'not slow')
@@ -102,11 +103,23 @@ def test_disk_full_at_the_commit_marker_keeps_the_last_commit(tmp_path, referenc
     assert digest(out) == digest(reference)
 
 
-def test_disk_full_while_creating_leaves_nothing(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("layout", ["zarr", "copied"])
+def test_disk_full_while_creating_leaves_nothing(tmp_path, monkeypatch, capsys, request, layout):
+    """Both ways a store is created: by zarr (a process's first store of a layout) and from
+    the copied layout (the next ones: plain file writes)."""
+    if layout == "zarr":
+        monkeypatch.setattr(store_module, "_LAYOUTS", {})
+    else:
+        request.getfixturevalue("reference")          # a store of this layout made in this process
+
     async def failing(self, key, value):
         raise OSError(errno.ENOSPC, "No space left on device", key)
 
+    def failing_bytes(self, data):
+        raise OSError(errno.ENOSPC, "No space left on device", str(self))
+
     monkeypatch.setattr(zarr.storage.LocalStore, "set", failing)
+    monkeypatch.setattr(Path, "write_bytes", failing_bytes)
     out = tmp_path / "new.zarr"
     assert main(GEN + ["--out", str(out)]) == 2
     err = capsys.readouterr().err

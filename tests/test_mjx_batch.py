@@ -14,7 +14,7 @@ from rcnav.sim.backend_mjx import MjxRollout, put
 from rcnav.sim.config import RolloutConfig
 from rcnav.sim.dataset import open_dataset
 from rcnav.sim.generate import generate_batch, store_name
-from rcnav.sim.store import StoreExistsError, StoreWriter
+from rcnav.sim.store import StoreExistsError, StoreWriter, committed_steps
 
 pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
@@ -65,19 +65,20 @@ def test_guard_resets_only_the_broken_element(worlds):
 def test_killed_batch_resumes_bit_identical(tmp_path, monkeypatch):
     reference = generate_batch(CFG, tmp_path / "ref", 2, backend="mjx", progress=False)
     out = tmp_path / "killed"
-    real = StoreWriter.write_chunk
+    real = StoreWriter._publish
     calls = []
 
-    def dying(self, index, *args, **kw):
-        calls.append(index)
+    def dying(self):
+        calls.append(self.path)
         if len(calls) == 2:          # store 0 has committed chunk 0, store 1 has not: one apart
-            raise KeyboardInterrupt("killed")
-        return real(self, index, *args, **kw)
+            raise KeyboardInterrupt("killed")    # (as two writer processes killed between commits)
+        return real(self)
 
-    monkeypatch.setattr(StoreWriter, "write_chunk", dying)
+    monkeypatch.setattr(StoreWriter, "_publish", dying)
     with pytest.raises(KeyboardInterrupt):
         generate_batch(CFG, out, 2, backend="mjx", progress=False)
-    monkeypatch.setattr(StoreWriter, "write_chunk", real)
+    monkeypatch.setattr(StoreWriter, "_publish", real)
+    assert [committed_steps(p) for p in sorted(out.iterdir())] == [CFG.chunk_steps, 0]
     assert [open_dataset(p, allow_partial=True).complete for p in sorted(out.iterdir())] == [False, False]
     paths = generate_batch(CFG, out, 2, backend="mjx", progress=False)
     for a, b in zip(paths, reference):
