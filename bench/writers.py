@@ -83,7 +83,8 @@ def main() -> None:
     parser.add_argument("--chunk-steps", type=int, nargs="*", default=[2_500, 10_000, 12_500, 25_000, 50_000])
     parser.add_argument("--chunks", type=int, default=3, help="chunks per store (the first is not timed)")
     parser.add_argument("--workers", type=int, default=max(1, (os.cpu_count() or 2) - 1),
-                        help="writer processes (rcnav generate's default: one per core but one)")
+                        help="writer processes (rcnav generate's default: one per core but one; 0: "
+                             "this process, e.g. under cProfile)")
     parser.add_argument("--raw-rate", type=float, default=H100_RAW,
                         help="a device's raw env-steps/s to compare with (default: maze64_moving, "
                              "batch 65,536, one H100)")
@@ -101,9 +102,10 @@ def main() -> None:
             shutil.rmtree(root, ignore_errors=True)
         steady = float(np.mean(t["chunks"][1:]))
         rate = args.stores * chunk_steps / steady
-        rows.append((chunk_steps, steady, 1e3 * steady * args.workers / args.stores, rate,
-                     rate / args.workers, args.raw_rate / (rate / args.workers),
-                     1e3 * t["create"] * args.workers / args.stores, 1e3 * t["finish"] * args.workers / args.stores,
+        procs = max(1, args.workers)          # --workers 0: the stores written in this process
+        rows.append((chunk_steps, steady, 1e3 * steady * procs / args.stores, rate,
+                     rate / procs, args.raw_rate / (rate / procs),
+                     1e3 * t["create"] * procs / args.stores, 1e3 * t["finish"] * procs / args.stores,
                      t["bytes"] / 1e3, t["row_bytes"]))
         print(rows[-1], flush=True)
     lines = [f"Store writers ({args.workers} processes) absorbing {args.stores} {args.world} stores per chunk "
