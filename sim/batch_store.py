@@ -12,8 +12,9 @@ committed: host memory holds at most two chunks, and the
 writes of chunk k overlap the device's computing of chunk k + 1. With
 ``workers=0`` the same shard code runs in this process (small batches, tests).
 
-A worker never decides anything on its own: every store's commit protocol is the
-``StoreWriter``'s, so a run killed at any moment leaves every store resumable.
+A worker never decides anything on its own: its stores commit each chunk together by
+``store.write_chunks`` (one group commit, one sync), so a run killed at any moment, or a
+power loss, leaves every store resumable.
 """
 
 from __future__ import annotations
