@@ -4,7 +4,7 @@ at one batch and prints each chunk's rate against the step it starts at, then (s
 machine, same run) chunks of ``--long`` steps from the end state, once per ``--solve``
 (``compact``: rcnav's step, the constraint solve only for the robots that need it,
 ``sim/solve_mjx.py``; ``whole``: ``mjx.step``, the solve over the whole batch; the same
-bits). Prints one table.
+bits on the CPU, and the table says whether they end at the same bits here). Prints one table.
 
     python bench/chunk_drift.py [--world maze64_moving] [--batch 65536] [--steps 500]
                                 [--chunks 20] [--long 5000] [--start paper] [--solve compact whole]

@@ -141,7 +141,7 @@ def main() -> None:
                              "as MJX's mocap bodies: one row each")
     parser.add_argument("--solve", nargs="*", default=["compact"], choices=SOLVES,
                         help="the constraint solve only for the robots that need it (rcnav's step) and/or "
-                             "mjx.step's over the whole batch (the same bits): one row each")
+                             "mjx.step's over the whole batch (the same bits on the CPU): one row each")
     parser.add_argument("--cpu-steps", type=int, default=5000, help="steps per C rollout (x1000)")
     parser.add_argument("--stream-batch", type=int, nargs="*", default=[4096],
                         help="batch sizes of the streaming rows (none: skip them)")

@@ -184,7 +184,7 @@ class MjxRollout:
     def __init__(self, world: SimWorld, config: RolloutConfig, batch: int, movers: str = "geoms",
                  compact_solve: bool = True):
         """``compact_solve``: the constraint solve of a step only for the elements that
-        need it (``solve_mjx``; the same bits as ``mjx.step``) where ``solve_mjx.compacts``
+        need it (``solve_mjx``; ``mjx.step``'s bits on the CPU) where ``solve_mjx.compacts``
         the model and the batch is on one device; False: ``mjx.step`` (the benchmarks'
         reference)."""
         self.mjx = mjx = load_mjx()

@@ -20,7 +20,10 @@ back (``searchsorted`` over the running count: gathers, no scatter). More than
 does. Each element goes through the same iterations as in ``mjx.solve``: on the CPU the
 step is ``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts);
 on a GPU, where MJX's last bits depend on the batch size, an element iterated in the small
-batch may differ in its last bits (not checked yet; the same command gives the same bytes).
+batch rounds differently (on an H100, 198 of 65,536 ``maze64_moving`` robots ended elsewhere
+after 12,000 steps), and the same command still gives the same bytes
+(bench/results/same-bytes-h100-compact.md, chunk-drift-maze64_moving-compact-h100.md: 15.6
+against 13.4 M env-steps/s there).
 
 The loop's condition and body are ``mjx.solve``'s (mujoco-mjx 4.1.0, the pinned release;
 the test fails if a release changes them).
