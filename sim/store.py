@@ -38,6 +38,7 @@ byte-identical to an uninterrupted one.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import errno
 import fcntl
 import json
@@ -424,13 +425,20 @@ class StoreWriter:
             self._unlock()
 
 
+@contextlib.contextmanager
+def _reported(w: StoreWriter, what: str):
+    """An OS refusal inside reported as the store's ``StoreWriteError`` (its commits kept)."""
+    try:
+        yield
+    except OSError as exc:
+        raise _write_error(w.path, what, exc, w.committed) from None
+
+
 def _each(writers: list[StoreWriter], step, what) -> None:
-    """``step(writer)`` for every store, an OS refusal reported as the store's ``StoreWriteError``."""
+    """``step(writer)`` for every store, each under ``_reported``."""
     for w in writers:
-        try:
+        with _reported(w, what):
             step(w)
-        except OSError as exc:
-            raise _write_error(w.path, what, exc, w.committed) from None
 
 
 def open_stores(requests: list[tuple[str | Path, dict]]) -> list[StoreWriter]:
@@ -463,10 +471,8 @@ def write_chunks(writers: list[StoreWriter], chunks: list[tuple]) -> None:
     The new markers are on disk at the next sync. A store that cannot be written keeps its
     earlier commits (and the chunk is committed in none of them)."""
     for w, chunk in zip(writers, chunks):
-        try:
+        with _reported(w, f"chunk {chunk[0]}"):
             w._stage(*chunk)
-        except OSError as exc:
-            raise _write_error(w.path, f"chunk {chunk[0]}", exc, w.committed) from None
     _group_commit(writers, "its commit marker")
     _each(writers, StoreWriter._prune, "its old carries")
 
@@ -476,10 +482,8 @@ def align_stores(writers: list[StoreWriter], done: int) -> list[dict | None]:
     after a kill) as one group commit; returns their carries there."""
     carries = []
     for w in writers:
-        try:
+        with _reported(w, "its rewind"):
             carries.append(w.carry if w.committed == done else w._stage_rewind(done))
-        except OSError as exc:
-            raise _write_error(w.path, "its rewind", exc, w.committed) from None
     _group_commit([w for w in writers if w.committed != done], "its rewind")
     sync_to_disk()
     return carries
