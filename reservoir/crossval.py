@@ -291,22 +291,21 @@ def predict(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, r
     """Outputs (S, T, n_outputs) and winner-take-all classes (S, T) of S reservoirs, each with
     its readout (S, N + 1, n_outputs), driven from the zero state by ``inputs`` (and again at
     each trajectory start in ``starts``); harvested ``chunk`` samples at a time (``chunks``)."""
-    from .nested import resets_of
+    from .nested import chunk_resets
 
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
     h = _point(hyper)
     inputs = np.asarray(inputs, np.float32)
     n, (n_seeds, size) = len(inputs), reservoirs.w_unit.shape[:2]
-    resets = resets_of(n, starts)
     length = chunk_size(n, chunk)
+    cut = spans(n, length)
     outputs = np.zeros((n_seeds, n, readouts.shape[-1]), np.float32)
     classes = np.zeros((n_seeds, n), np.int32)
     with jax.enable_x64(True):
         x, w = jnp.zeros((n_seeds, size), jnp.float32), jnp.asarray(readouts)
-        for a, b in spans(n, length):
-            out, cls, x = _predict(reservoirs, h, x, jnp.asarray(padded(inputs, a, b, length)), w,
-                                   None if resets is None else jnp.asarray(padded(np.asarray(resets), a, b, length)),
+        for (a, b), resets in zip(cut, chunk_resets(n, starts, cut, length)):
+            out, cls, x = _predict(reservoirs, h, x, jnp.asarray(padded(inputs, a, b, length)), w, resets,
                                    jnp.int32(b - a), task, default_vectorize())
             outputs[:, a:b], classes[:, a:b] = np.asarray(out)[:, :b - a], np.asarray(cls)[:, :b - a]
     return outputs, classes

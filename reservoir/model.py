@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from functools import partial
 from pathlib import Path
 from typing import NamedTuple
 
@@ -28,7 +29,7 @@ import numpy as np
 
 from .chunks import CHUNK, chunk_size, padded, spans
 from .config import Architecture, Hyperparameters, ReservoirConfigError
-from .crossval import _point, make_reservoirs
+from .crossval import _each, _point, default_vectorize, make_reservoirs
 from .network import Reservoir, harvest
 from .readout import Task, add_statistics, block_statistics, fit_sums, solve_readout, winner_take_all
 
@@ -53,46 +54,65 @@ class Model(NamedTuple):
         return make_reservoirs(jax.random.PRNGKey(self.key), self.seeds, self.n_inputs, self.arch)
 
 
-@jax.jit
-def _states(res, hyper, x0, u, resets, length):
-    states, _ = harvest(res, hyper, u, x0, resets=resets)
-    return states, states[length - 1]
+@partial(jax.jit, static_argnames=("task", "vectorize"))
+def _sums(res, hyper, x0, u, classes, resets, length, task, vectorize):
+    """A chunk's normal-equation sums of a group of reservoirs at one hyperparameter point,
+    and each one's state at the chunk's last sample."""
+    def one(rx):
+        states, _ = harvest(rx[0], hyper, u, rx[1], resets=resets)
+        return states[length - 1], block_statistics(states, classes, task)
+    return _each(one, (res, x0), vectorize)
 
 
-def _harvest_each(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts):
-    """Yields (seed, start, stop, states (size, N)) for every reservoir at its own
-    hyperparameters, the sequence in chunks of ``size = chunk_size(T, CHUNK)`` samples
-    (``chunks``: the last one padded; its rows beyond ``stop - start`` are padding)."""
-    from .nested import group_seeds, resets_of
+@partial(jax.jit, static_argnames=("vectorize",))
+def _outputs(res, hyper, x0, u, readouts, resets, length, vectorize):
+    """A chunk's readout outputs (float64) of a group of reservoirs, each with its readout."""
+    def one(rxw):
+        states, _ = harvest(rxw[0], hyper, u, rxw[1], resets=resets)
+        z = jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
+        return states[length - 1], z @ rxw[2]
+    return _each(one, (res, x0, readouts), vectorize)
 
-    resets = resets_of(len(inputs), tuple(starts))
-    size = chunk_size(len(inputs), CHUNK)
-    parts = [(a, b, jnp.asarray(padded(inputs, a, b, size), jnp.float32),
-              None if resets is None else jnp.asarray(padded(np.asarray(resets), a, b, size)))
-             for a, b in spans(len(inputs), size)]
+
+@partial(jax.jit, static_argnames=("paper", "vectorize"))
+def _fits(sums, ridge, paper: bool, vectorize: bool):
+    """The readouts of a group's sums: fisher targets (the paper's) or +-1 targets over every
+    class (the selected readout's, as the nested fits)."""
+    from .nested import _pm1_cross
+
+    solve = (lambda st: fit_sums(st, ridge)) if paper else (lambda st: solve_readout(st.gram, _pm1_cross(st), ridge))
+    return _each(solve, sums, vectorize)
+
+
+def _groups(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts, chunk: int):
+    """Yields (seeds, their reservoirs, their point, chunks) per group of reservoirs that share
+    hyperparameters (harvested together: vmapped on accelerators, ``crossval._each``); chunks:
+    (start, stop, inputs, resets) of ``chunk_size(T, chunk)`` samples (``chunks``: the last
+    one padded), their trajectories side by side (``nested.chunk_resets``)."""
+    from .nested import chunk_resets, group_seeds
+
+    size = chunk_size(len(inputs), chunk)
+    cut = spans(len(inputs), size)
+    parts = [(a, b, jnp.asarray(padded(inputs, a, b, size), jnp.float32), rs)
+             for (a, b), rs in zip(cut, chunk_resets(len(inputs), tuple(starts), cut, size))]
     points = [Hyperparameters(*(float(np.asarray(v)[s]) for v in hyper))
               for s in range(len(np.asarray(hyper.spectral_radius)))]
     for point, seeds in group_seeds(points).items():
-        h = _point(point)
-        for s in seeds:
-            r = jax.tree.map(lambda x: x[s], res)
-            x = jnp.zeros((r.w_unit.shape[0],), jnp.float32)
-            for a, b, u, rs in parts:
-                states, x = _states(r, h, x, u, rs, jnp.int32(b - a))
-                yield s, a, b, states
+        yield np.asarray(seeds), jax.tree.map(lambda x: x[np.asarray(seeds)], res), _point(point), parts
 
 
 def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.ndarray, classes: np.ndarray,
-              task: Task, readout: str = "paper", decisions: tuple = (), starts=(0,)) -> Model:
+              task: Task, readout: str = "paper", decisions: tuple = (), starts=(0,), chunk: int = CHUNK) -> Model:
     """Fits each reservoir's readout on all samples (classes -1 left out).
 
     ``hyper``: (S,) leaves, one point per reservoir (``ridge`` is its fit's); ``decisions``:
-    the selected readout's (decision, threshold) per reservoir.
+    the selected readout's (decision, threshold) per reservoir; ``chunk``: samples harvested
+    at once (memory grows with it times the reservoirs of a point times neurons).
     """
-    from .nested import _pm1_cross
-
     if readout not in ("paper", "selected"):
         raise ReservoirConfigError(f"readout = {readout!r}: must be 'paper' or 'selected'")
+    if chunk < 1:
+        raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
     hyper = Hyperparameters(*(np.asarray(v, np.float32).reshape(-1) for v in hyper))
     n_seeds = len(hyper.spectral_radius)
     if readout == "selected" and len(decisions) != n_seeds:
@@ -100,27 +120,25 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
     inputs = np.asarray(inputs, np.float32)
     res = make_reservoirs(jax.random.PRNGKey(key), n_seeds, inputs.shape[1], arch)
     classes = np.asarray(classes, np.int32)
-    size = chunk_size(len(inputs), CHUNK)
-    every = Task(task.n_classes, reject=False)
-    sums = [None] * n_seeds
+    fit_task = task if readout == "paper" else Task(task.n_classes, reject=False)
+    size, vectorize = chunk_size(len(inputs), chunk), default_vectorize()
+    readouts = [None] * n_seeds
     with jax.enable_x64(True):
-        for s, a, b, states in _harvest_each(res, hyper, inputs, starts):
-            st = block_statistics(states, jnp.asarray(padded(classes, a, b, size, -1)),
-                                  task if readout == "paper" else every)
-            sums[s] = st if sums[s] is None else add_statistics(sums[s], st)
-        readouts = []
-        for s, st in enumerate(sums):
-            ridge = float(hyper.ridge[s])
-            w = fit_sums(st, ridge) if readout == "paper" else \
-                solve_readout(st.gram, _pm1_cross(st), ridge)      # +-1 targets, as the nested fits
-            readouts.append(np.asarray(w))
+        for seeds, r, h, parts in _groups(res, hyper, inputs, starts, chunk):
+            x, sums = jnp.zeros((len(seeds), arch.n_neurons), jnp.float32), None
+            for a, b, u, rs in parts:
+                x, st = _sums(r, h, x, u, jnp.asarray(padded(classes, a, b, size, -1)), rs, jnp.int32(b - a),
+                              fit_task, vectorize)
+                sums = st if sums is None else add_statistics(sums, st)
+            for s, w in zip(seeds, np.asarray(_fits(sums, jnp.float64(h.ridge), readout == "paper", vectorize))):
+                readouts[s] = w
     return Model(int(key), inputs.shape[1], arch, task, readout, hyper, np.stack(readouts),
                  tuple((str(d), float(t)) for d, t in decisions))
 
 
-def predict_model(model: Model, inputs: np.ndarray, starts=(0,)) -> tuple[np.ndarray, np.ndarray]:
+def predict_model(model: Model, inputs: np.ndarray, starts=(0,), chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
     """Outputs (S, T, n_outputs) and classes (S, T) of every reservoir of ``model`` on
-    ``inputs`` (each trajectory in ``starts`` from the zero state)."""
+    ``inputs`` (each trajectory in ``starts`` from the zero state; ``chunk`` samples at once)."""
     from .nested import decide
 
     inputs = np.asarray(inputs, np.float32)
@@ -130,16 +148,18 @@ def predict_model(model: Model, inputs: np.ndarray, starts=(0,)) -> tuple[np.nda
     outputs = np.zeros((model.seeds, len(inputs), model.readouts.shape[-1]), np.float32)
     classes = np.zeros((model.seeds, len(inputs)), np.int64)
     with jax.enable_x64(True):
-        for s, a, b, states in _harvest_each(res, model.hyper, inputs, starts):
-            z = jnp.concatenate([states, jnp.ones_like(states[:, :1])], axis=-1).astype(jnp.float64)
-            out = z @ jnp.asarray(model.readouts[s])
-            outputs[s, a:b] = np.asarray(out, np.float32)[:b - a]
-            if model.readout == "paper":
-                cls = winner_take_all(out, model.task)
-            else:
-                decision, threshold = model.decisions[s]
-                cls = decide(out, decision, threshold, model.task)
-            classes[s, a:b] = np.asarray(cls)[:b - a]
+        for seeds, r, h, parts in _groups(res, model.hyper, inputs, starts, chunk):
+            x, w = jnp.zeros((len(seeds), model.arch.n_neurons), jnp.float32), jnp.asarray(model.readouts[seeds])
+            for a, b, u, rs in parts:
+                x, out = _outputs(r, h, x, u, w, rs, jnp.int32(b - a), default_vectorize())
+                for s, o in zip(seeds, out):
+                    outputs[s, a:b] = np.asarray(o, np.float32)[:b - a]
+                    if model.readout == "paper":
+                        cls = winner_take_all(o, model.task)
+                    else:
+                        decision, threshold = model.decisions[s]
+                        cls = decide(o, decision, threshold, model.task)
+                    classes[s, a:b] = np.asarray(cls)[:b - a]
     return outputs, classes
 
 

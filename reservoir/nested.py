@@ -42,6 +42,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import lanes
 from .chunks import CHUNK, block_samples, padded_rows
 from .config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
 from .crossval import _each, as_grid, check_inputs, default_vectorize, fold_bounds, seed_mesh, shard_seeds
@@ -186,13 +187,20 @@ def grouped_bounds(n: int, n_folds: int, starts: tuple[int, ...] = (0,)) -> list
     return bounds + [n]
 
 
-def resets_of(n: int, starts: tuple[int, ...]) -> jax.Array | None:
+def resets_of(n: int, starts: tuple[int, ...]) -> np.ndarray | None:
     """(n,) bool, true where a trajectory starts (``harvest``'s ``resets``); None for one."""
     if set(int(s) for s in starts) <= {0}:
         return None
     out = np.zeros(n, bool)
     out[np.asarray(starts, np.int64)] = True
-    return jnp.asarray(out)
+    return out
+
+
+def chunk_resets(n: int, starts: tuple[int, ...], spans: list[tuple[int, int]], size: int) -> list:
+    """Per chunk ``(a, b)`` of a sequence of ``n`` samples (each padded to ``size``), what
+    ``harvest`` takes as its ``resets``, on the device: the chunk's lanes (several
+    trajectories in a chunk: they are harvested side by side), its reset flags, or None."""
+    return [jax.tree.map(jnp.asarray, r) for r in lanes.for_chunks(resets_of(n, starts), spans, size)]
 
 
 def make_layout(n: int, n_folds: int, inner_folds: int, washout: int, bounds: list[int] | None = None) -> Layout:
@@ -297,7 +305,7 @@ def _one(res, hyper, u, classes, resets, *, layout: Layout, task: Task, readout:
     confusion counts (``nested_chunked`` computes the same in passes over chunks). The
     sub-blocks, padded to one length (padding: zero states of class -1, which count nowhere),
     are mapped over: a loop written out per sub-block compiled 0.35 s more per sub-block."""
-    states, _ = harvest(res, hyper, u, resets=resets)
+    states, _ = harvest(res, hyper, u, resets=resets)        # resets: flags or lanes (``chunk_resets``)
     all_classes = Task(task.n_classes, reject=False)         # indicators over every class
     sample, splits, folds = layout.padded_blocks()
     w = layout.washout
@@ -434,7 +442,8 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     in_memory = len(classes) <= chunk
 
     def args():                     # under x64: the classes are int64
-        return points, jnp.asarray(inputs), jnp.asarray(classes), resets_of(len(classes), starts)
+        n = len(classes)
+        return points, jnp.asarray(inputs), jnp.asarray(classes), chunk_resets(n, starts, [(0, n)], n)[0]
 
     def group_of(first: int, size: int):
         mesh = seed_mesh(size)      # a group never padded beyond its size

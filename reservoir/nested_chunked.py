@@ -34,20 +34,22 @@ from .chunks import chunk_size, padded, spans
 from .config import Hyperparameters
 from .crossval import _each
 from .network import Reservoir, harvest
-from .nested import Layout, Readout, chosen_confusion, choose, inner_wrong, split_fits, with_bias
+from .nested import Layout, Readout, chosen_confusion, choose, chunk_resets, inner_wrong, split_fits, with_bias
 from .readout import FoldStatistics, Task, add_statistics, block_confusion, block_statistics
 
 
-def pieces(layout: Layout, inputs: np.ndarray, classes: np.ndarray, resets: np.ndarray,
-           chunk: int) -> Iterator[tuple[int, int, int, jax.Array, jax.Array, jax.Array]]:
+def pieces(layout: Layout, inputs: np.ndarray, classes: np.ndarray, starts: tuple[int, ...],
+           chunk: int) -> Iterator[tuple[int, int, int, jax.Array, jax.Array, object]]:
     """(sub-block, offset in it, length, inputs, classes, resets) of each chunk, in sequence
-    order, each padded to ``chunk`` samples (inputs 0, class -1, no reset): pass the chunk
-    size no longer than the longest sub-block (``chunked_nested`` does)."""
-    for j, (a, b) in enumerate(zip(layout.starts[:-1], layout.starts[1:])):
-        for start, stop in spans(b - a, chunk):     # no chunk beyond the sub-block's own length
-            lo, hi = a + start, a + stop
-            yield (j, start, stop - start, jnp.asarray(padded(inputs, lo, hi, chunk)),
-                   jnp.asarray(padded(classes, lo, hi, chunk, -1)), jnp.asarray(padded(resets, lo, hi, chunk)))
+    order, each padded to ``chunk`` samples (inputs 0, class -1; ``resets``: the chunk's
+    reset flags, or its lanes when a chunk holds several trajectories, ``nested.chunk_resets``):
+    pass the chunk size no longer than the longest sub-block (``chunked_nested`` does)."""
+    cut = [(j, start, a + start, a + stop) for j, (a, b) in enumerate(zip(layout.starts[:-1], layout.starts[1:]))
+           for start, stop in spans(b - a, chunk)]     # no chunk beyond the sub-block's own length
+    resets = chunk_resets(len(classes), (0, *starts), [(lo, hi) for *_, lo, hi in cut], chunk)
+    for (j, start, lo, hi), rs in zip(cut, resets):
+        yield (j, start, hi - lo, jnp.asarray(padded(inputs, lo, hi, chunk)),
+               jnp.asarray(padded(classes, lo, hi, chunk, -1)), rs)
 
 
 def _states(res, hyper, x0, u, resets, length):
@@ -131,8 +133,6 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
     """
     first, fits, second, picks, third = _programs(mesh, layout, task, readout, vectorize)
     chunk = chunk_size(max(np.diff(layout.starts)), chunk)     # sub-blocks shorter than a chunk: no padding beyond
-    resets = np.zeros(len(classes), bool)
-    resets[np.asarray(starts, np.int64)] = True
     n_points, (n_seeds, n) = len(points.spectral_radius), reservoirs.w_unit.shape[:2]
     k, c = layout.n_folds, task.n_classes
     n_cand = len(readout.ridges) * len(readout.decisions(task))
@@ -143,7 +143,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
         zeros = jnp.zeros((n_seeds, n), jnp.float32)
 
         x, heads, bodies = zeros, [None] * layout.n_blocks, [None] * layout.n_blocks
-        for j, offset, m, u, cls, rs in pieces(layout, inputs, classes, resets, chunk):
+        for j, offset, m, u, cls, rs in pieces(layout, inputs, classes, starts, chunk):
             x, hd, bd = first(reservoirs, point, x, u, cls, rs, jnp.int32(offset), jnp.int32(m))
             heads[j] = hd if heads[j] is None else add_statistics(heads[j], hd)
             bodies[j] = bd if bodies[j] is None else add_statistics(bodies[j], bd)
@@ -157,7 +157,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
         inner_err = np.zeros((n_seeds, k, n_cand), np.int64)
         inner_n = np.zeros((n_seeds, k), np.int64)
         paper_conf = np.zeros((n_seeds, k, 2, c, c), np.int64)
-        for j, offset, m, u, cls, rs in pieces(layout, inputs, classes, resets, chunk):
+        for j, offset, m, u, cls, rs in pieces(layout, inputs, classes, starts, chunk):
             rows = layout.left_out(j)
             x, wrong, scored, conf = second(reservoirs, point, x, inner_fits, paper_readouts, u, cls, rs,
                                             jnp.int32(offset), jnp.int32(m), jnp.asarray(rows),
@@ -173,7 +173,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
 
         x = zeros
         conf_sel = np.zeros((n_seeds, k, 2, c, c), np.int64)
-        for j, _, m, u, cls, rs in pieces(layout, inputs, classes, resets, chunk):
+        for j, _, m, u, cls, rs in pieces(layout, inputs, classes, starts, chunk):
             x, conf = third(reservoirs, point, x, sel_readouts, chosen, u, cls, rs, jnp.int32(m),
                             jnp.int32(layout.fold[j]))
             conf_sel += np.asarray(conf, np.int64)

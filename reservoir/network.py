@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from .config import Architecture, Hyperparameters
+from .lanes import Lanes
 
 HIGHEST = jax.lax.Precision.HIGHEST   # full float32 products on GPUs (no TF32)
 SQUARINGS = 12                        # spectral radius from ||W^(2^12)||^(2^-12), extrapolated
@@ -69,14 +70,23 @@ def recurrent_weights(res: Reservoir, hyper: Hyperparameters) -> jax.Array:
     return res.w_unit * jnp.asarray(hyper.spectral_radius, jnp.float32)
 
 
+def _drive(res: Reservoir, hyper: Hyperparameters, u: jax.Array) -> jax.Array:
+    """``s (W_in [u; b])`` of inputs (..., n_inputs): (..., N)."""
+    scale = jnp.asarray(hyper.input_scaling, jnp.float32)
+    return scale * (jnp.matmul(u, res.w_in[:, :-1].T, precision=HIGHEST)
+                    + jnp.asarray(hyper.bias_input, jnp.float32) * res.w_in[:, -1].reshape((1,) * (u.ndim - 1) + (-1,)))
+
+
 def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
-            x0: jax.Array | None = None, unroll: int = 8, resets: jax.Array | None = None
+            x0: jax.Array | None = None, unroll: int = 8, resets: jax.Array | Lanes | None = None
             ) -> tuple[jax.Array, jax.Array]:
     """States of the reservoir driven by ``inputs`` (T, n_inputs).
 
     ``resets`` (T,) bool: where true, the sample starts a new trajectory and the previous
     state is dropped (``x(t-1) = 0``), so that several trajectories concatenated harvest as
-    each one alone from the zero state.
+    each one alone from the zero state. Or the ``lanes.Lanes`` of such a sequence: its
+    trajectories advance side by side, one matrix-matrix product per step (the same
+    states to float32 rounding; samples in no lane get a zero state).
 
     Returns:
       (states (T, N) float32, last state (N,)): pass the last state as ``x0`` of the next
@@ -85,9 +95,6 @@ def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
     n = res.w_unit.shape[0]
     x0 = jnp.zeros((n,), jnp.float32) if x0 is None else x0
     u = inputs.astype(jnp.float32)
-    scale = jnp.asarray(hyper.input_scaling, jnp.float32)
-    drive = scale * (jnp.matmul(u, res.w_in[:, :-1].T, precision=HIGHEST)
-                     + jnp.asarray(hyper.bias_input, jnp.float32) * res.w_in[None, :, -1])
     w_t = recurrent_weights(res, hyper).T
     a = jnp.asarray(hyper.leak_rate, jnp.float32)
 
@@ -95,12 +102,19 @@ def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
         x = (1.0 - a) * x + a * jnp.tanh(d + jnp.matmul(x, w_t, precision=HIGHEST))
         return x, x
 
+    def step_reset(x, xs):
+        d, reset = xs
+        return step(jnp.where(reset[..., None], 0.0, x), d)
+
+    if isinstance(resets, Lanes):
+        u = jnp.concatenate([u, jnp.zeros_like(u[:1])])[resets.take]               # (W, L, n_inputs)
+        x = jnp.broadcast_to(x0, resets.take.shape[1:] + (n,))
+        _, states = jax.lax.scan(step_reset, x, (_drive(res, hyper, u), resets.reset), unroll=unroll)
+        states = jnp.concatenate([states.reshape(-1, n), jnp.zeros_like(x0)[None]])[resets.put]
+        return states, states[-1]
+    drive = _drive(res, hyper, u)
     if resets is None:
         last, states = jax.lax.scan(step, x0, drive, unroll=unroll)
     else:
-        def step_reset(x, xs):
-            d, reset = xs
-            return step(jnp.where(reset, 0.0, x), d)
-
         last, states = jax.lax.scan(step_reset, x0, (drive, jnp.asarray(resets, bool)), unroll=unroll)
     return states, last

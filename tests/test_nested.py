@@ -244,7 +244,7 @@ def test_input_scaling_choice_never_sees_the_test_fold():
 def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
     """``nested_chunked`` (three passes over chunks, the state carried; chunks that end inside a
     sub-block, one shorter than the washout, trajectory restarts inside chunks) chooses and
-    scores exactly as the one-harvest program; fits agree to float64 rounding."""
+    scores exactly as the one-harvest program; fits agree to the float32 rounding of the states."""
     u, c = event_data(n, 3)
     task = R.Task(3, True) if task_kind == "events" else R.Task(5, False)
     classes = c if task_kind == "events" else ((np.arange(n) // 37) % 5).astype(np.int32)
@@ -264,8 +264,14 @@ def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
     for run in runs:
         for field in ("paper_confusion", "confusion", "chosen", "inner_error", "inner_samples", "reservoir_chosen"):
             np.testing.assert_array_equal(getattr(run, field), getattr(one, field), err_msg=field)
+        # the trajectories are harvested side by side (``lanes``) in lanes of other shapes in
+        # the chunks than in the whole sequence, so the float32 states round differently (within
+        # 2e-7, tests/test_reservoir.py); the least-squares fits magnify that by the normal
+        # equations' condition (here to ~1e-5 of their largest weight)
         for field in ("paper_readouts", "readouts"):
-            np.testing.assert_allclose(getattr(run, field), getattr(one, field), rtol=1e-6, atol=1e-7, err_msg=field)
+            want = getattr(one, field)
+            np.testing.assert_allclose(getattr(run, field), want, rtol=0, atol=1e-4 * np.abs(want).max(),
+                                       err_msg=field)
 
 
 def test_predictions_and_models_in_chunks_equal_one_harvest(monkeypatch):
