@@ -79,7 +79,7 @@ def timed_harvest(args, neurons: int, inputs, starts) -> float:
     @jax.jit
     def chunk(res, x, u, rs, length):
         def one(rx):
-            states, _ = R.harvest(rx[0], R.Hyperparameters(), u, rx[1], resets=rs)
+            states, _ = R.harvest(rx[0], R.Hyperparameters(), u, rx[1], unroll=args.unroll, resets=rs)
             return states[length - 1], states.sum(0)
         return jax.vmap(one)((res, x))
 
@@ -129,6 +129,8 @@ def main() -> None:
     parser.add_argument("--chunk", type=int, default=16384, help="samples harvested at once")
     parser.add_argument("--modes", nargs="*", default=list(MODES), choices=MODES,
                         help="lanes, one scan (today's one-store harvest), 'harvest only' (lanes: the harvest's share)")
+    parser.add_argument("--unroll", type=int, default=8, help="scan steps unrolled in the 'harvest only' rows "
+                        "(the library's harvest: 8)")
     parser.add_argument("--reference", type=int, default=2, help="trajectories checked against float64 NumPy")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
@@ -178,7 +180,8 @@ def main() -> None:
         f"CPU {platform.machine()}, {os.cpu_count()} cores"
     lines = [f"Harvest + fit (`fit_model`, paper's readout) of {args.trajectories} trajectories x {args.length:,} "
              f"samples ({n:,}), {args.seeds} reservoirs, chunks of {args.chunk:,}, "
-             f"{device} ({jax.default_backend()}), second of two runs", "",
+             f"{device} ({jax.default_backend()}), second of two runs"
+             + ("" if args.unroll == 8 else f"; 'harvest only' unrolled {args.unroll} steps"), "",
              "| neurons | harvest | seconds | reservoir-samples/s | peak device GiB (so far) |",
              "|---:|---|---:|---:|---:|"]
     lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in rows]

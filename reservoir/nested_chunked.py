@@ -16,8 +16,11 @@ A chunk never straddles two sub-blocks (the last chunk of a sub-block is padded,
 padding labelled -1, which counts nowhere). The grid points go one after another; the seeds
 are split over the devices and vmapped (accelerators) or looped over (CPU) as in
 ``nested``. Sums are added in another order than in one pass, so fits agree to float64
-rounding, not bit for bit; the choices and counts were identical in every test (a near tie
-between candidates could in principle go the other way).
+rounding, not bit for bit; where a chunk holds several trajectories they are harvested side
+by side in lanes of the chunk's shape (``lanes``), not the whole sequence's, so the float32
+states agree to their rounding and the fits to that times the normal equations' condition.
+The choices and counts were identical in every test (a near tie between candidates could in
+principle go the other way).
 """
 
 from __future__ import annotations
