@@ -319,8 +319,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
             outputs, predicted = R.cv_predictions(first, point, inputs, readouts[0, :prediction_seeds], task,
                                                   config.folds)
             paper, selection, paper_predicted = None, None, None
-            fitted = paper_model(config.key, arch, point, config.seeds, inputs, classes, task, starts) \
-                if model else None
+            fitted = paper_model(config.key, arch, point, config.seeds, inputs, classes, task, starts,
+                                 chunk=config.chunk or CHUNK) if model else None
         else:
             result = nested_cross_validate(reservoirs, grid, inputs, classes, task, config.folds,
                                            config.nested_readout(), starts=starts, chunk=config.chunk or CHUNK,
@@ -336,8 +336,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
             selection = selection_rows(grid, result)
             if held_out is not None:
                 held = _held_out_confusion(result, reservoirs, point, held_out, task)
-            fitted = selected_model(result, config.key, arch, point, inputs, classes, task, starts) \
-                if model else None
+            fitted = selected_model(result, config.key, arch, point, inputs, classes, task, starts,
+                                    chunk=config.chunk or CHUNK) if model else None
     except R.ReservoirConfigError as exc:
         raise TrainError(str(exc)) from None
     predictions = {"classes": classes, "predicted": predicted[0] if prediction_seeds == 1 else predicted,

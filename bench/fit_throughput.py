@@ -6,9 +6,12 @@ compilation is left out), on the same synthetic exp-3-shaped data: K trajectorie
 samples (35 inputs in [0, 1], 64 location classes held 50 samples each).
 
 A figure counts only at a precision shown equal to a float64 NumPy reference on the same
-data: for reservoir 0 on the first trajectories, the harvested states against a float64
-loop (each trajectory from the zero state), and the readout fitted on them by
-``numpy.linalg.lstsq`` on float64 states against ``fit_model``'s (the classes both give).
+data: for reservoir 0, the states of the timed harvest (its chunks, lanes and seeds) on the
+first trajectory and on the one across the first chunk edge against a float64 loop (each
+trajectory from the zero state), and the readout fitted on the first trajectories (in
+chunks that cut one) against ``numpy.linalg.lstsq`` on float64 states (the classes both give).
+The fit rows include building the reservoirs (``fit_model`` builds them: the spectral radius
+by 12 squarings of each W), the 'harvest only' rows do not.
 
     python bench/fit_throughput.py [--trajectories 64] [--length 1800] [--seeds 4] [--neurons 400]
                                    [--chunk 16384] [--modes lanes 'one scan' 'harvest only'] [--reference 2]
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from functools import partial
 import platform
 import time
 
@@ -60,36 +64,48 @@ def numpy_fit(states: np.ndarray, classes: np.ndarray, n_classes: int) -> np.nda
     return np.linalg.lstsq(z, target, rcond=None)[0]
 
 
-def timed_harvest(args, neurons: int, inputs, starts) -> float:
-    """Seconds (second of two runs) of the harvest alone, in lanes, of ``fit_model``'s chunks
-    and seeds (each chunk's states summed, so that nothing is left out): its share of a fit."""
+def chunked_harvest(args, neurons: int, inputs, starts):
+    """``fit_model``'s harvest alone: its reservoirs, chunks and lanes, the seeds vmapped on an
+    accelerator and looped over on a CPU as there. Returns (reservoirs, chunks (start, stop),
+    ``run(keep)``): ``run`` harvests every chunk and returns each chunk's states of reservoir
+    0 where ``keep(start, stop)`` (else each chunk's states summed, so nothing is left out)."""
     import jax
     import jax.numpy as jnp
 
     from rcnav import reservoir as R
     from rcnav.reservoir.chunks import chunk_size, padded, spans
+    from rcnav.reservoir.crossval import _each, default_vectorize
     from rcnav.reservoir.nested import chunk_resets
 
     res = R.make_reservoirs(jax.random.PRNGKey(0), args.seeds, inputs.shape[1], R.Architecture(n_neurons=neurons))
     size = chunk_size(len(inputs), args.chunk)
     cut = spans(len(inputs), size)
-    parts = [(jnp.asarray(padded(inputs, a, b, size)), rs, b - a)
+    parts = [(jnp.asarray(padded(inputs, a, b, size)), rs)
              for (a, b), rs in zip(cut, chunk_resets(len(inputs), starts, cut, size))]
+    vectorize = default_vectorize()
 
-    @jax.jit
-    def chunk(res, x, u, rs, length):
+    @partial(jax.jit, static_argnames="keep")
+    def chunk(res, x, u, rs, length, keep):
         def one(rx):
             states, _ = R.harvest(rx[0], R.Hyperparameters(), u, rx[1], unroll=args.unroll, resets=rs)
-            return states[length - 1], states.sum(0)
-        return jax.vmap(one)((res, x))
+            return states[length - 1], states if keep else states.sum(0)
+        x, out = _each(one, (res, x), vectorize)
+        return x, out[0] if keep else out
 
-    def run():
-        x, total = jnp.zeros((args.seeds, neurons), jnp.float32), 0.0
-        for u, rs, m in parts:
-            x, s = chunk(res, x, u, rs, jnp.int32(m))
-            total = total + s
-        return jax.block_until_ready(total)
+    def run(keep=lambda a, b: False):
+        x, out = jnp.zeros((args.seeds, neurons), jnp.float32), []
+        for (a, b), (u, rs) in zip(cut, parts):
+            x, o = chunk(res, x, u, rs, jnp.int32(b - a), keep(a, b))
+            out.append(np.asarray(o)[:b - a] if keep(a, b) else o)
+        return jax.block_until_ready(out)
 
+    return res, cut, run
+
+
+def timed_harvest(args, neurons: int, inputs, starts) -> float:
+    """Seconds (second of two runs) of the harvest alone of ``fit_model``'s chunks and seeds:
+    its share of a fit."""
+    _, _, run = chunked_harvest(args, neurons, inputs, starts)
     run()
     begin = time.perf_counter()
     run()
@@ -156,23 +172,32 @@ def main() -> None:
             rows[-1] += (f"{stats.get('peak_bytes_in_use', 0) / 2**30:.1f}",)
             print(rows[-1], flush=True)
 
-    # precision: reservoir 0 on the first trajectories, lanes, against float64 NumPy
+    # precision against float64 NumPy, on the timed configuration (its chunks, lanes and seeds):
+    # the states of reservoir 0 on the first trajectory and on the one that straddles the
+    # first chunk edge (its state carried from one chunk into the next)
+    res, cut, run = chunked_harvest(args, sizes[0], inputs, starts)
+    edge = cut[0][1]
+    checked = sorted({0, min(edge // args.length, args.trajectories - 1)})
+    spans_ = [(t * args.length, (t + 1) * args.length) for t in checked]
+    kept = run(lambda a, b: any(a < hi and lo < b for lo, hi in spans_))
+    states = np.concatenate([o for o in kept if isinstance(o, np.ndarray)])
+    rows_kept = np.concatenate([np.arange(a, b) for (a, b), o in zip(cut, kept) if isinstance(o, np.ndarray)])
+    r0 = jax.tree.map(lambda x: np.asarray(x[0], np.float64), res)
+    rho = float(R.Hyperparameters().spectral_radius)
+    state_err = max(np.abs(states[np.searchsorted(rows_kept, np.arange(lo, hi))]
+                           - numpy_states(r0.w_in, r0.w_unit * rho, inputs[lo:hi])).max() for lo, hi in spans_)
+    # the readout: fit_model on the first trajectories, in chunks that cut one of them, against
+    # numpy.linalg.lstsq on float64 states
     m = args.reference * args.length
     sub = R.Hyperparameters(*(np.full(1, v, np.float32) for v in R.Hyperparameters()))
-    arch = R.Architecture(n_neurons=sizes[0])
-    small = fit_model(0, arch, sub, inputs[:m], classes[:m], R.Task(64, False), starts=starts[:args.reference])
-    from rcnav.reservoir.network import harvest
-    from rcnav.reservoir.nested import chunk_resets
-    states = np.asarray(harvest(jax.tree.map(lambda x: x[0], small.reservoirs()), R.Hyperparameters(),
-                                inputs[:m], resets=chunk_resets(m, starts[:args.reference], [(0, m)], m)[0])[0])
-    res = jax.tree.map(lambda x: np.asarray(x[0], np.float64), small.reservoirs())
-    ref_states = np.concatenate([numpy_states(res.w_in, res.w_unit * 0.95, inputs[a:a + args.length])
+    small = fit_model(0, R.Architecture(n_neurons=sizes[0]), sub, inputs[:m], classes[:m], R.Task(64, False),
+                      starts=starts[:args.reference], chunk=args.length + args.length // 2)
+    r0 = jax.tree.map(lambda x: np.asarray(x[0], np.float64), small.reservoirs())
+    ref_states = np.concatenate([numpy_states(r0.w_in, r0.w_unit * rho, inputs[a:a + args.length])
                                  for a in starts[:args.reference]])
-    state_err = np.abs(states - ref_states).max()
     w_ref = numpy_fit(ref_states, classes[:m], 64)
-    z_ref = np.concatenate([ref_states, np.ones((m, 1))], axis=1)
-    ref_classes = np.argmax(z_ref @ w_ref, axis=1)
-    _, got = predict_model(small, inputs[:m], starts[:args.reference])
+    ref_classes = np.argmax(np.concatenate([ref_states, np.ones((m, 1))], axis=1) @ w_ref, axis=1)
+    _, got = predict_model(small, inputs[:m], starts[:args.reference], chunk=args.length + args.length // 2)
     agree = float(np.mean(got[0] == ref_classes))
     err_ref, err_got = float(np.mean(ref_classes != classes[:m])), float(np.mean(got[0] != classes[:m]))
 
@@ -185,10 +210,11 @@ def main() -> None:
              "| neurons | harvest | seconds | reservoir-samples/s | peak device GiB (so far) |",
              "|---:|---|---:|---:|---:|"]
     lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in rows]
-    lines += ["", f"Precision against float64 NumPy ({sizes[0]} neurons, reservoir 0, first {args.reference} "
-              f"trajectories, {m:,} samples): states max abs difference {state_err:.1e}; training classes of the "
-              f"fitted readout equal to lstsq's on {agree:.4%} of samples (training error {err_got:.4%} against "
-              f"{err_ref:.4%})."]
+    lines += ["", f"Precision against float64 NumPy ({sizes[0]} neurons, reservoir 0): states of trajectories "
+              f"{checked} (the last straddles the first chunk edge) in the timed chunks, max abs difference "
+              f"{state_err:.1e}; the readout of the first {args.reference} trajectories ({m:,} samples, chunks of "
+              f"{args.length + args.length // 2:,}): training classes of the fitted readout equal to lstsq's on "
+              f"{agree:.4%} of samples (training error {err_got:.4%} against {err_ref:.4%})."]
     table = "\n".join(lines)
     print(table)
     if args.out:

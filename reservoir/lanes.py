@@ -10,12 +10,15 @@ is cut at its trajectory starts into segments; the first segment begins lane 0 (
 continue the previous chunk's last trajectory, from the carried state); every other
 segment starts with a reset, so it may follow another segment in a lane. Segments go
 longest first into the first lane with room (first-fit decreasing) for lanes as long as
-the longest segment. A batch dataset's equal trajectories get one lane each.
+the longest segment of any chunk (one shape for all chunks). A batch dataset's equal
+trajectories get one lane each (those a chunk edge cuts share lanes with others); a chunk
+that lies inside a trajectory longer than itself makes every lane a chunk long, so such
+data gains nothing from lanes (a trajectory per chunk keeps the one-scan harvest).
 
 Every lane holds whole segments, so the states are each trajectory's own from the zero
 state, as in one scan with resets; they round differently in float32 (a matrix-matrix
 product accumulates in another order than a matrix-vector one), so a sequence of one
-segment keeps the one-scan harvest (``lanes_for`` gives None) and its bits.
+segment per chunk keeps the one-scan harvest (``plan`` gives None) and its bits.
 """
 
 from __future__ import annotations

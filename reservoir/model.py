@@ -107,7 +107,10 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
 
     ``hyper``: (S,) leaves, one point per reservoir (``ridge`` is its fit's); ``decisions``:
     the selected readout's (decision, threshold) per reservoir; ``chunk``: samples harvested
-    at once (memory grows with it times the reservoirs of a point times neurons).
+    at once (memory grows with it times the reservoirs of a point times neurons: they are
+    harvested together, vmapped on accelerators; on a CPU one after another). The sums are
+    added inside one compiled program per chunk, so the readouts may differ from a
+    sum-outside-the-program fit in their last float64 bits.
     """
     if readout not in ("paper", "selected"):
         raise ReservoirConfigError(f"readout = {readout!r}: must be 'paper' or 'selected'")
@@ -164,7 +167,7 @@ def predict_model(model: Model, inputs: np.ndarray, starts=(0,), chunk: int = CH
 
 
 def selected_model(result, key: int, arch: Architecture, grid: Hyperparameters, inputs: np.ndarray,
-                   classes: np.ndarray, task: Task, starts=(0,), point: int = 0) -> Model:
+                   classes: np.ndarray, task: Task, starts=(0,), point: int = 0, chunk: int = CHUNK) -> Model:
     """The selected readout of a nested cross-validation (``nested.NestedResult``) refitted on
     all samples: per reservoir the candidate (ridge, decision, input scaling, leak) its outer
     folds chose most often."""
@@ -181,14 +184,14 @@ def selected_model(result, key: int, arch: Architecture, grid: Hyperparameters, 
         points.append(h._replace(ridge=pick["ridge"]))
         decisions.append((pick["decision"], pick["threshold"]))
     hyper = Hyperparameters(*(np.array([getattr(p, f) for p in points], np.float32) for f in Hyperparameters._fields))
-    return fit_model(key, arch, hyper, inputs, classes, task, "selected", tuple(decisions), starts)
+    return fit_model(key, arch, hyper, inputs, classes, task, "selected", tuple(decisions), starts, chunk)
 
 
 def paper_model(key: int, arch: Architecture, point: Hyperparameters, seeds: int, inputs: np.ndarray,
-                classes: np.ndarray, task: Task, starts=(0,)) -> Model:
+                classes: np.ndarray, task: Task, starts=(0,), chunk: int = CHUNK) -> Model:
     """The paper's readout of ``seeds`` reservoirs at one hyperparameter point, fitted on all samples."""
     hyper = Hyperparameters(*(np.full(seeds, v, np.float32) for v in point))
-    return fit_model(key, arch, hyper, inputs, classes, task, "paper", (), starts)
+    return fit_model(key, arch, hyper, inputs, classes, task, "paper", (), starts, chunk)
 
 
 def save_model(path: str | Path, model: Model) -> Path:

@@ -41,15 +41,20 @@ from .nested import Layout, Readout, chosen_confusion, choose, chunk_resets, inn
 from .readout import FoldStatistics, Task, add_statistics, block_confusion, block_statistics
 
 
-def pieces(layout: Layout, inputs: np.ndarray, classes: np.ndarray, starts: tuple[int, ...],
+def cuts(layout: Layout, chunk: int) -> list[tuple[int, int, int, int]]:
+    """(sub-block, offset in it, start, stop) of each chunk, in sequence order: no chunk beyond
+    its sub-block's own length."""
+    return [(j, start, a + start, a + stop) for j, (a, b) in enumerate(zip(layout.starts[:-1], layout.starts[1:]))
+            for start, stop in spans(b - a, chunk)]
+
+
+def pieces(cut: list[tuple[int, int, int, int]], resets: list, inputs: np.ndarray, classes: np.ndarray,
            chunk: int) -> Iterator[tuple[int, int, int, jax.Array, jax.Array, object]]:
-    """(sub-block, offset in it, length, inputs, classes, resets) of each chunk, in sequence
-    order, each padded to ``chunk`` samples (inputs 0, class -1; ``resets``: the chunk's
-    reset flags, or its lanes when a chunk holds several trajectories, ``nested.chunk_resets``):
-    pass the chunk size no longer than the longest sub-block (``chunked_nested`` does)."""
-    cut = [(j, start, a + start, a + stop) for j, (a, b) in enumerate(zip(layout.starts[:-1], layout.starts[1:]))
-           for start, stop in spans(b - a, chunk)]     # no chunk beyond the sub-block's own length
-    resets = chunk_resets(len(classes), (0, *starts), [(lo, hi) for *_, lo, hi in cut], chunk)
+    """(sub-block, offset in it, length, inputs, classes, resets) of each chunk of ``cut``
+    (from ``cuts``), each padded to ``chunk`` samples (inputs 0, class -1; ``resets``: per
+    chunk its reset flags, or its lanes when a chunk holds several trajectories,
+    ``nested.chunk_resets``): pass the chunk size no longer than the longest sub-block
+    (``chunked_nested`` does)."""
     for (j, start, lo, hi), rs in zip(cut, resets):
         yield (j, start, hi - lo, jnp.asarray(padded(inputs, lo, hi, chunk)),
                jnp.asarray(padded(classes, lo, hi, chunk, -1)), rs)
@@ -136,6 +141,8 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
     """
     first, fits, second, picks, third = _programs(mesh, layout, task, readout, vectorize)
     chunk = chunk_size(max(np.diff(layout.starts)), chunk)     # sub-blocks shorter than a chunk: no padding beyond
+    cut = cuts(layout, chunk)
+    resets = chunk_resets(len(classes), (0, *starts), [(lo, hi) for *_, lo, hi in cut], chunk)
     n_points, (n_seeds, n) = len(points.spectral_radius), reservoirs.w_unit.shape[:2]
     k, c = layout.n_folds, task.n_classes
     n_cand = len(readout.ridges) * len(readout.decisions(task))
@@ -146,7 +153,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
         zeros = jnp.zeros((n_seeds, n), jnp.float32)
 
         x, heads, bodies = zeros, [None] * layout.n_blocks, [None] * layout.n_blocks
-        for j, offset, m, u, cls, rs in pieces(layout, inputs, classes, starts, chunk):
+        for j, offset, m, u, cls, rs in pieces(cut, resets, inputs, classes, chunk):
             x, hd, bd = first(reservoirs, point, x, u, cls, rs, jnp.int32(offset), jnp.int32(m))
             heads[j] = hd if heads[j] is None else add_statistics(heads[j], hd)
             bodies[j] = bd if bodies[j] is None else add_statistics(bodies[j], bd)
@@ -160,7 +167,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
         inner_err = np.zeros((n_seeds, k, n_cand), np.int64)
         inner_n = np.zeros((n_seeds, k), np.int64)
         paper_conf = np.zeros((n_seeds, k, 2, c, c), np.int64)
-        for j, offset, m, u, cls, rs in pieces(layout, inputs, classes, starts, chunk):
+        for j, offset, m, u, cls, rs in pieces(cut, resets, inputs, classes, chunk):
             rows = layout.left_out(j)
             x, wrong, scored, conf = second(reservoirs, point, x, inner_fits, paper_readouts, u, cls, rs,
                                             jnp.int32(offset), jnp.int32(m), jnp.asarray(rows),
@@ -176,7 +183,7 @@ def chunked_nested(mesh, reservoirs: Reservoir, points: Hyperparameters, inputs:
 
         x = zeros
         conf_sel = np.zeros((n_seeds, k, 2, c, c), np.int64)
-        for j, _, m, u, cls, rs in pieces(layout, inputs, classes, starts, chunk):
+        for j, _, m, u, cls, rs in pieces(cut, resets, inputs, classes, chunk):
             x, conf = third(reservoirs, point, x, sel_readouts, chosen, u, cls, rs, jnp.int32(m),
                             jnp.int32(layout.fold[j]))
             conf_sel += np.asarray(conf, np.int64)

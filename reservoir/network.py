@@ -89,8 +89,10 @@ def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
     states to float32 rounding; samples in no lane get a zero state).
 
     Returns:
-      (states (T, N) float32, last state (N,)): pass the last state as ``x0`` of the next
-      chunk to harvest a long sequence in pieces (the result equals one pass).
+      (states (T, N) float32, last state (N,)): pass the state of a chunk's last real sample
+      (``states[length - 1]``; the last state itself where the chunk is unpadded) as ``x0``
+      of the next chunk to harvest a long sequence in pieces (the result equals one pass).
+      With lanes, padding samples have zero states and the carried state enters lane 0.
     """
     n = res.w_unit.shape[0]
     x0 = jnp.zeros((n,), jnp.float32) if x0 is None else x0

@@ -30,6 +30,7 @@ def flags(n, starts):
     (300, (0, 40, 41, 42, 170), 300),       # unequal, one-sample trajectories, whole sequence
     (300, (0, 40, 41, 42, 170), 64),        # the same in chunks: trajectories continue across chunks
     (320, tuple(range(0, 320, 40)), 96),    # a batch dataset's equal trajectories, chunks cut them
+    (300, (0, 64, 100), 64),                # a trajectory starting at a chunk's first sample
 ])
 def test_packing_holds_every_sample_once_in_order(n, starts, size):
     cut = spans(n, size)
@@ -51,6 +52,9 @@ def test_packing_holds_every_sample_once_in_order(n, starts, size):
             assert np.all(np.diff(steps) == 1) and (len(steps) == 0 or steps[0] == 0)
             jumps = np.flatnonzero(np.diff(t) != 1) + 1
             assert np.all(chunk_flags[t[jumps]])                 # a new segment starts a trajectory
+            assert np.all(p.reset[steps[jumps], lane])           # ... and drops the state it finds
+            if lane > 0 and len(t):
+                assert p.reset[0, lane]                          # only lane 0 takes the carried state
             inside = np.setdiff1d(np.arange(1, len(t)), jumps)
             np.testing.assert_array_equal(p.reset[steps[inside], lane], chunk_flags[t[inside]])
         assert p.take[0, 0] == 0 and p.reset[0, 0] == chunk_flags[0]   # the carried state enters lane 0

@@ -274,9 +274,10 @@ def test_passes_over_chunks_equal_one_harvest(task_kind, n, chunk):
                                        err_msg=field)
 
 
-def test_predictions_and_models_in_chunks_equal_one_harvest(monkeypatch):
+def test_predictions_and_models_in_chunks_equal_one_harvest():
     """``crossval.predict`` and the model's fit and prediction, harvested in chunks (the last
-    one padded, restarts inside chunks), equal one harvest of the whole sequence."""
+    one padded, restarts inside chunks), equal one harvest of the whole sequence (to the float32
+    rounding of the lanes, whose shapes differ between a chunk and the whole sequence)."""
     from rcnav.reservoir import model as M
 
     n = 700
@@ -291,14 +292,14 @@ def test_predictions_and_models_in_chunks_equal_one_harvest(monkeypatch):
     np.testing.assert_array_equal(parts[1], whole[1])
     hyper = R.Hyperparameters(*(np.full(2, v, np.float32) for v in R.Hyperparameters()._replace(ridge=1e-3)))
     for readout, decisions in (("paper", ()), ("selected", (("threshold", -0.4), ("class", 0.0)))):
-        monkeypatch.setattr(M, "CHUNK", 16_384)
         fitted = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, readout, decisions, starts)
         out_whole, cls_whole = M.predict_model(fitted, u, starts)
-        monkeypatch.setattr(M, "CHUNK", 64)
-        chunked = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, readout, decisions, starts)
-        np.testing.assert_allclose(chunked.readouts, fitted.readouts, rtol=1e-6, atol=1e-8, err_msg=readout)
-        out_parts, cls_parts = M.predict_model(fitted, u, starts)
-        np.testing.assert_allclose(out_parts, out_whole, rtol=1e-6, atol=1e-6, err_msg=readout)
+        chunked = M.fit_model(1, R.Architecture(n_neurons=30), hyper, u, c, task, readout, decisions, starts,
+                              chunk=64)
+        np.testing.assert_allclose(chunked.readouts, fitted.readouts, rtol=0,
+                                   atol=1e-4 * np.abs(fitted.readouts).max(), err_msg=readout)
+        out_parts, cls_parts = M.predict_model(fitted, u, starts, chunk=64)
+        np.testing.assert_allclose(out_parts, out_whole, rtol=1e-5, atol=1e-5, err_msg=readout)
         np.testing.assert_array_equal(cls_parts, cls_whole, err_msg=readout)
 
 
