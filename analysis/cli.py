@@ -492,8 +492,9 @@ def parser() -> argparse.ArgumentParser:
                    help="samples harvested at once (default: 4096 for the paper readout, 16384 for the nested "
                         "selection, which takes three passes over longer data)")
     t.add_argument("--seeds-at-once", dest="seeds_at_once", type=_positive_int,
-                   help="nested: reservoirs computed together (default: all on a CPU, as many as fit the memory of "
-                        "a GPU; fewer bound the memory of large reservoirs, whose sums grow as neurons^2)")
+                   help="nested and its --save refit: reservoirs computed together (default: all on a CPU, as many "
+                        "as fit the memory of a GPU; fewer bound the memory of large reservoirs, whose sums grow as "
+                        "neurons^2)")
     t.add_argument("--out", required=True, help="output folder")
     t.add_argument("--save", metavar="MODEL.npz",
                    help="also write the reported readout refitted on all training samples (the reservoirs' "

@@ -71,7 +71,8 @@ class TrainConfig:
     bias_input: tuple[float, ...] = (Hyperparameters().bias_input,)
     ridge: tuple[float, ...] | None = None   # paper: the grid (default 0); nested: the candidates
     chunk: int | None = None             # samples harvested at once (None: 4096 paper, 16384 nested)
-    seeds_at_once: int | None = None     # nested: reservoirs computed together (None: all, or what fits a GPU)
+    seeds_at_once: int | None = None     # nested and its --save refit: reservoirs computed together (None: all, or
+    #                                      what fits a GPU)
     readout: Readout = "nested"
     inner_folds: int = 5                 # nested: inner folds per outer fold, at least
     washout: int = 5                     # nested: samples after each sub-block boundary left out
@@ -337,7 +338,8 @@ def train(data: TaskData, config: TrainConfig, progress=None, prediction_seeds: 
             if held_out is not None:
                 held = _held_out_confusion(result, reservoirs, point, held_out, task)
             fitted = selected_model(result, config.key, arch, point, inputs, classes, task, starts,
-                                    chunk=config.chunk or CHUNK) if model else None
+                                    chunk=config.chunk or CHUNK, seeds_at_once=config.seeds_at_once) \
+                if model else None
     except R.ReservoirConfigError as exc:
         raise TrainError(str(exc)) from None
     predictions = {"classes": classes, "predicted": predicted[0] if prediction_seeds == 1 else predicted,

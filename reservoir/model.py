@@ -84,9 +84,11 @@ def _fits(sums, ridge, paper: bool, vectorize: bool):
     return _each(solve, sums, vectorize)
 
 
-def _groups(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts, chunk: int):
+def _groups(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts, chunk: int,
+            seeds_at_once: int | None = None):
     """Yields (seeds, their reservoirs, their point, chunks) per group of reservoirs that share
-    hyperparameters (harvested together: vmapped on accelerators, ``crossval._each``); chunks:
+    hyperparameters, at most ``seeds_at_once`` of them (harvested together: vmapped on
+    accelerators, ``crossval._each``; fewer bound the memory of large reservoirs); chunks:
     (start, stop, inputs, resets) of ``chunk_size(T, chunk)`` samples (``chunks``: the last
     one padded), their trajectories side by side (``nested.chunk_resets``)."""
     from .nested import chunk_resets, group_seeds
@@ -97,18 +99,24 @@ def _groups(res: Reservoir, hyper: Hyperparameters, inputs: np.ndarray, starts, 
              for (a, b), rs in zip(cut, chunk_resets(len(inputs), tuple(starts), cut, size))]
     points = [Hyperparameters(*(float(np.asarray(v)[s]) for v in hyper))
               for s in range(len(np.asarray(hyper.spectral_radius)))]
-    for point, seeds in group_seeds(points).items():
-        yield np.asarray(seeds), jax.tree.map(lambda x: x[np.asarray(seeds)], res), _point(point), parts
+    for point, same in group_seeds(points).items():
+        step = len(same) if seeds_at_once is None else seeds_at_once
+        for first in range(0, len(same), step):
+            seeds = np.asarray(same[first:first + step])
+            yield seeds, jax.tree.map(lambda x: x[seeds], res), _point(point), parts
 
 
 def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.ndarray, classes: np.ndarray,
-              task: Task, readout: str = "paper", decisions: tuple = (), starts=(0,), chunk: int = CHUNK) -> Model:
+              task: Task, readout: str = "paper", decisions: tuple = (), starts=(0,), chunk: int = CHUNK,
+              seeds_at_once: int | None = None) -> Model:
     """Fits each reservoir's readout on all samples (classes -1 left out).
 
     ``hyper``: (S,) leaves, one point per reservoir (``ridge`` is its fit's); ``decisions``:
     the selected readout's (decision, threshold) per reservoir; ``chunk``: samples harvested
     at once (memory grows with it times the reservoirs of a point times neurons: they are
-    harvested together, vmapped on accelerators; on a CPU one after another). The sums are
+    harvested together, vmapped on accelerators; on a CPU one after another; ``seeds_at_once``
+    bounds how many: fewer hold less at a time, the same readouts on a CPU, on an accelerator
+    to the float32 rounding of a vmapped batch of another size). The sums are
     added inside one compiled program per chunk, so the readouts may differ from a
     sum-outside-the-program fit in their last float64 bits.
     """
@@ -116,6 +124,8 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
         raise ReservoirConfigError(f"readout = {readout!r}: must be 'paper' or 'selected'")
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
+    if seeds_at_once is not None and seeds_at_once < 1:
+        raise ReservoirConfigError(f"seeds_at_once = {seeds_at_once!r}: must be >= 1")
     hyper = Hyperparameters(*(np.asarray(v, np.float32).reshape(-1) for v in hyper))
     n_seeds = len(hyper.spectral_radius)
     if readout == "selected" and len(decisions) != n_seeds:
@@ -127,7 +137,7 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
     size, vectorize = chunk_size(len(inputs), chunk), default_vectorize()
     readouts = [None] * n_seeds
     with jax.enable_x64(True):
-        for seeds, r, h, parts in _groups(res, hyper, inputs, starts, chunk):
+        for seeds, r, h, parts in _groups(res, hyper, inputs, starts, chunk, seeds_at_once):
             x, sums = jnp.zeros((len(seeds), arch.n_neurons), jnp.float32), None
             for a, b, u, rs in parts:
                 x, st = _sums(r, h, x, u, jnp.asarray(padded(classes, a, b, size, -1)), rs, jnp.int32(b - a),
@@ -139,9 +149,11 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
                  tuple((str(d), float(t)) for d, t in decisions))
 
 
-def predict_model(model: Model, inputs: np.ndarray, starts=(0,), chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
+def predict_model(model: Model, inputs: np.ndarray, starts=(0,), chunk: int = CHUNK,
+                  seeds_at_once: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Outputs (S, T, n_outputs) and classes (S, T) of every reservoir of ``model`` on
-    ``inputs`` (each trajectory in ``starts`` from the zero state; ``chunk`` samples at once)."""
+    ``inputs`` (each trajectory in ``starts`` from the zero state; ``chunk`` samples and at
+    most ``seeds_at_once`` reservoirs at once, as ``fit_model``)."""
     from .nested import decide
 
     inputs = np.asarray(inputs, np.float32)
@@ -151,7 +163,7 @@ def predict_model(model: Model, inputs: np.ndarray, starts=(0,), chunk: int = CH
     outputs = np.zeros((model.seeds, len(inputs), model.readouts.shape[-1]), np.float32)
     classes = np.zeros((model.seeds, len(inputs)), np.int64)
     with jax.enable_x64(True):
-        for seeds, r, h, parts in _groups(res, model.hyper, inputs, starts, chunk):
+        for seeds, r, h, parts in _groups(res, model.hyper, inputs, starts, chunk, seeds_at_once):
             x, w = jnp.zeros((len(seeds), model.arch.n_neurons), jnp.float32), jnp.asarray(model.readouts[seeds])
             for a, b, u, rs in parts:
                 x, out = _outputs(r, h, x, u, w, rs, jnp.int32(b - a), default_vectorize())
@@ -167,7 +179,8 @@ def predict_model(model: Model, inputs: np.ndarray, starts=(0,), chunk: int = CH
 
 
 def selected_model(result, key: int, arch: Architecture, grid: Hyperparameters, inputs: np.ndarray,
-                   classes: np.ndarray, task: Task, starts=(0,), point: int = 0, chunk: int = CHUNK) -> Model:
+                   classes: np.ndarray, task: Task, starts=(0,), point: int = 0, chunk: int = CHUNK,
+                   seeds_at_once: int | None = None) -> Model:
     """The selected readout of a nested cross-validation (``nested.NestedResult``) refitted on
     all samples: per reservoir the candidate (ridge, decision, input scaling, leak) its outer
     folds chose most often."""
@@ -184,7 +197,8 @@ def selected_model(result, key: int, arch: Architecture, grid: Hyperparameters, 
         points.append(h._replace(ridge=pick["ridge"]))
         decisions.append((pick["decision"], pick["threshold"]))
     hyper = Hyperparameters(*(np.array([getattr(p, f) for p in points], np.float32) for f in Hyperparameters._fields))
-    return fit_model(key, arch, hyper, inputs, classes, task, "selected", tuple(decisions), starts, chunk)
+    return fit_model(key, arch, hyper, inputs, classes, task, "selected", tuple(decisions), starts, chunk,
+                     seeds_at_once)
 
 
 def paper_model(key: int, arch: Architecture, point: Hyperparameters, seeds: int, inputs: np.ndarray,

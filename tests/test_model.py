@@ -52,6 +52,30 @@ def test_the_selected_model_is_lstsq_on_pm1_targets():
         np.testing.assert_allclose(z @ model.readouts[s], z @ want, atol=2e-4)
 
 
+def test_reservoirs_in_smaller_groups_give_the_same_model(monkeypatch):
+    """``seeds_at_once`` bounds how many reservoirs are harvested and fitted together; each
+    reservoir's readout and predictions stay its own (here reservoirs of two points, 3 seeds)."""
+    from rcnav.reservoir import model as M
+
+    sizes, sums = [], M._sums
+    monkeypatch.setattr(M, "_sums", lambda res, *a, **k: sizes.append(res.w_unit.shape[0]) or sums(res, *a, **k))
+    u, classes = data()
+    task = R.Task(4, reject=True)
+    hyper = R.Hyperparameters(*(np.array([v, v, w], np.float32) for v, w in
+                                zip(R.Hyperparameters(), R.Hyperparameters(spectral_radius=0.5))))
+    whole = fit_model(2, ARCH, hyper, u, classes, task)
+    assert sizes == [2, 1]                       # one group per point
+    for at_once in (1, 2):
+        sizes.clear()
+        parts = fit_model(2, ARCH, hyper, u, classes, task, seeds_at_once=at_once)
+        assert sizes == ([1, 1, 1] if at_once == 1 else [2, 1])
+        np.testing.assert_allclose(parts.readouts, whole.readouts, rtol=1e-6, atol=1e-8)
+        for got, want in zip(predict_model(parts, u, seeds_at_once=at_once), predict_model(whole, u)):
+            np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    with pytest.raises(R.ReservoirConfigError, match="seeds_at_once = 0"):
+        fit_model(2, ARCH, hyper, u, classes, task, seeds_at_once=0)
+
+
 def test_save_and_load_give_the_same_model(tmp_path):
     u, classes = data()
     model = paper_model(0, ARCH, R.Hyperparameters(ridge=1e-3), 3, u, classes, R.Task(4, reject=True))
