@@ -64,7 +64,7 @@ def numpy_fit(states: np.ndarray, classes: np.ndarray, n_classes: int) -> np.nda
     return np.linalg.lstsq(z, target, rcond=None)[0]
 
 
-def chunked_harvest(args, neurons: int, inputs, starts):
+def chunked_harvest(args, neurons: int, inputs, starts, show: bool = False):
     """``fit_model``'s harvest alone: its reservoirs, chunks and lanes, the seeds vmapped on an
     accelerator and looped over on a CPU as there. Returns (reservoirs, chunks (start, stop),
     ``run(keep)``): ``run`` harvests every chunk and returns each chunk's states of reservoir
@@ -82,7 +82,7 @@ def chunked_harvest(args, neurons: int, inputs, starts):
     cut = spans(len(inputs), size)
     parts = [(jnp.asarray(padded(inputs, a, b, size)), rs)
              for (a, b), rs in zip(cut, chunk_resets(len(inputs), starts, cut, size))]
-    vectorize = default_vectorize()
+    vectorize = default_vectorize() if args.harvest_seeds == "as fit_model" else args.harvest_seeds == "vmap"
 
     @partial(jax.jit, static_argnames="keep")
     def chunk(res, x, u, rs, length, keep):
@@ -99,13 +99,21 @@ def chunked_harvest(args, neurons: int, inputs, starts):
             out.append(np.asarray(o)[:b - a] if keep(a, b) else o)
         return jax.block_until_ready(out)
 
+    if show:                     # how the compiled program computes its products (a library call or not)
+        (u, rs), (a, b) = parts[0], cut[0]
+        text = chunk.lower(res, jnp.zeros((args.seeds, neurons), jnp.float32), u, rs, jnp.int32(b - a),
+                           False).compile().as_text()
+        calls = sorted({line.split("custom_call_target=")[1].split(",")[0] for line in text.splitlines()
+                        if "custom_call_target=" in line})
+        print(f"harvest program: {text.count(' dot(')} dot ops, {text.count('fusion(')} fusions, "
+              f"custom calls {calls}", flush=True)
     return res, cut, run
 
 
 def timed_harvest(args, neurons: int, inputs, starts) -> float:
     """Seconds (second of two runs) of the harvest alone of ``fit_model``'s chunks and seeds:
     its share of a fit."""
-    _, _, run = chunked_harvest(args, neurons, inputs, starts)
+    _, _, run = chunked_harvest(args, neurons, inputs, starts, show=args.show_gemms)
     run()
     begin = time.perf_counter()
     run()
@@ -147,6 +155,11 @@ def main() -> None:
                         help="lanes, one scan (today's one-store harvest), 'harvest only' (lanes: the harvest's share)")
     parser.add_argument("--unroll", type=int, default=8, help="scan steps unrolled in the 'harvest only' rows "
                         "(the library's harvest: 8)")
+    parser.add_argument("--harvest-seeds", default="as fit_model", choices=("as fit_model", "vmap", "map"),
+                        help="the 'harvest only' rows' seeds vmapped or looped over (lax.map); default as fit_model: "
+                             "vmapped on accelerators, looped on a CPU")
+    parser.add_argument("--show-gemms", action="store_true",
+                        help="print the dot ops and library calls of the compiled harvest program")
     parser.add_argument("--reference", type=int, default=2, help="trajectories checked against float64 NumPy")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
@@ -206,7 +219,9 @@ def main() -> None:
     lines = [f"Harvest + fit (`fit_model`, paper's readout) of {args.trajectories} trajectories x {args.length:,} "
              f"samples ({n:,}), {args.seeds} reservoirs, chunks of {args.chunk:,}, "
              f"{device} ({jax.default_backend()}), second of two runs"
-             + ("" if args.unroll == 8 else f"; 'harvest only' unrolled {args.unroll} steps"), "",
+             + ("" if args.unroll == 8 else f"; 'harvest only' unrolled {args.unroll} steps")
+             + ("" if args.harvest_seeds == "as fit_model" else f"; 'harvest only' seeds by {args.harvest_seeds}"),
+             "",
              "| neurons | harvest | seconds | reservoir-samples/s | peak device GiB (so far) |",
              "|---:|---|---:|---:|---:|"]
     lines += ["| " + " | ".join(str(v) for v in row) + " |" for row in rows]
