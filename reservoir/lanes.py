@@ -49,7 +49,8 @@ def _fill(segs: list[tuple[int, int]], width: int) -> list[list[tuple[int, int]]
         m = seg[1] - seg[0]
         lane = next((i for i, r in enumerate(room) if r >= m), None)
         if lane is None:
-            lanes.append([]), room.append(width)
+            lanes.append([])
+            room.append(width)
             lane = len(lanes) - 1
         lanes[lane].append(seg)
         room[lane] -= m

@@ -113,12 +113,11 @@ def fit_model(key: int, arch: Architecture, hyper: Hyperparameters, inputs: np.n
 
     ``hyper``: (S,) leaves, one point per reservoir (``ridge`` is its fit's); ``decisions``:
     the selected readout's (decision, threshold) per reservoir; ``chunk``: samples harvested
-    at once (memory grows with it times the reservoirs of a point times neurons: they are
-    harvested together, vmapped on accelerators; on a CPU one after another; ``seeds_at_once``
-    bounds how many: fewer hold less at a time, the same readouts on a CPU, on an accelerator
-    to the float32 rounding of a vmapped batch of another size). The sums are
-    added inside one compiled program per chunk, so the readouts may differ from a
-    sum-outside-the-program fit in their last float64 bits.
+    at once; ``seeds_at_once``: reservoirs harvested together (default: all those of a point,
+    vmapped on accelerators, one after another on a CPU). Memory grows with chunk x
+    reservoirs at once x neurons; fewer at once give the same readouts on a CPU, and on an
+    accelerator the same to the float32 rounding of a vmapped batch of another size. Each
+    chunk's sums are added inside its compiled program.
     """
     if readout not in ("paper", "selected"):
         raise ReservoirConfigError(f"readout = {readout!r}: must be 'paper' or 'selected'")
