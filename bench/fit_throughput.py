@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import argparse
 import os
-from functools import partial
 import platform
 import time
+from functools import partial
 
 import numpy as np
+from results_table import emit  # noqa: E402  (bench/ is on sys.path when run as a script)
 
 
 MODES = ("lanes", "one scan", "harvest only")
@@ -230,11 +231,7 @@ def main() -> None:
               f"{state_err:.1e}; the readout of the first {args.reference} trajectories ({m:,} samples, chunks of "
               f"{args.length + args.length // 2:,}): training classes of the fitted readout equal to lstsq's on "
               f"{agree:.4%} of samples (training error {err_got:.4%} against {err_ref:.4%})."]
-    table = "\n".join(lines)
-    print(table)
-    if args.out:
-        with open(args.out, "w") as f:
-            f.write(table + "\n")
+    emit(lines, args.out)
 
 
 if __name__ == "__main__":
