@@ -441,9 +441,11 @@ def nested_cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs:
     vectorize = default_vectorize() if vectorize is None else vectorize
     in_memory = len(classes) <= chunk
 
+    n = len(classes)
+    resets = chunk_resets(n, starts, [(0, n)], n)[0] if in_memory else None     # planned once, for every group
+
     def args():                     # under x64: the classes are int64
-        n = len(classes)
-        return points, jnp.asarray(inputs), jnp.asarray(classes), chunk_resets(n, starts, [(0, n)], n)[0]
+        return points, jnp.asarray(inputs), jnp.asarray(classes), resets
 
     def group_of(first: int, size: int):
         mesh = seed_mesh(size)      # a group never padded beyond its size
