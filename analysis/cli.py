@@ -327,7 +327,8 @@ def cmd_sweep(args) -> int:
 
     given = {f: getattr(args, f) for f in ("spectral_radius", "input_scaling", "leak_rate", "neurons", "resample")
              if getattr(args, f) is not None}
-    config = SweepConfig(experiment=args.experiment, seeds=args.seeds, key=args.key, data=args.data, **given)
+    config = SweepConfig(experiment=args.experiment, seeds=args.seeds, key=args.key, data=args.data,
+                         readout=args.readout, **given)
     rows = sweep(args.out, config, progress=not args.quiet, overwrite=args.overwrite)
     print((Path(args.out) / "sweep.md").read_text())
     print(f"wrote {args.out}/sweep.csv, sweep.md and the heat maps ({len(rows)} points)")
@@ -544,6 +545,9 @@ def parser() -> argparse.ArgumentParser:
     sw.add_argument("--resample", type=_ints, help="resampling factors, from the full-rate readings (default 100)")
     sw.add_argument("--seeds", type=_positive_int, default=5, help="reservoirs per point (default 5)")
     sw.add_argument("--key", type=int, default=0, help="the reservoirs come from jax.random.PRNGKey(key)")
+    sw.add_argument("--readout", choices=values(Readout), default="nested",
+                    help="nested (default): the selection on the training folds, the paper's readout beside it; "
+                         "paper: the paper's readout alone (the same paper column, far faster)")
     sw.add_argument("--out", required=True, help="output folder (a sweep there is continued)")
     sw.add_argument("--overwrite", action="store_true", default=False, help="start the sweep in --out anew")
     sw.add_argument("--quiet", action="store_true")

@@ -8,7 +8,11 @@ resampling factor (a *batch* each: other shapes). The data is one trajectory of 
 experiment's world at the paper's length, stored with its full-rate readings, so that each
 factor is resampled from them (``sim.resample``: block means, block majority of labels)
 without regenerating anything. Every point is cross-validated with the nested selection
-(ridge and event decision chosen on the training folds), the paper's readout beside it.
+(ridge and event decision chosen on the training folds), the paper's readout beside it;
+or, with ``readout = "paper"``, with the paper's readout alone (``reservoir.cross_validate``:
+the same figures as the nested sweep's paper column, at a fraction of its cost, since the
+nested selection's inner fits are most of it; the grid points of a batch vmapped together
+on a GPU, as many as its memory holds).
 
 Output under ``--out``: ``sweep.csv`` (one row per point, rewritten atomically after each
 batch: a killed sweep continues with the batches it has not finished, and a sweep of more
@@ -33,6 +37,7 @@ import numpy as np
 from rcnav.errors import RcnavError
 
 from .experiments import EXPERIMENTS
+from .train import READOUTS
 
 AXES = ("spectral_radius", "input_scaling", "leak_rate", "neurons", "resample")
 PAPER_POINT = {"spectral_radius": 0.95, "input_scaling": 1.0, "leak_rate": 1.0, "neurons": 400, "resample": 100}
@@ -54,6 +59,7 @@ class SweepConfig:
     seeds: int = 5
     key: int = 0                  # reservoirs from jax.random.PRNGKey(key), as rcnav train
     data: str | None = None       # a store with full-rate readings (None: the experiment's trajectory 0)
+    readout: str = "nested"       # "nested": the selection with the paper's readout beside it; "paper": alone
 
     def validate(self) -> "SweepConfig":
         from rcnav.reservoir.config import Hyperparameters, ReservoirConfigError, validate_hyperparameters
@@ -62,6 +68,8 @@ class SweepConfig:
             raise SweepError(f"experiment = {self.experiment!r}: must be 1..{len(EXPERIMENTS)}")
         if self.seeds < 1:
             raise SweepError(f"seeds = {self.seeds!r}: must be >= 1")
+        if self.readout not in READOUTS:
+            raise SweepError(f"readout = {self.readout!r}: must be one of {', '.join(READOUTS)}")
         for name in AXES:
             values = getattr(self, name)
             if not values or len(set(values)) != len(values):
@@ -120,7 +128,12 @@ class SweepConfig:
     def identity(self) -> dict:
         """What every row depends on besides its own axes."""
         return {"experiment": self.experiment, "seeds": self.seeds, "key": self.key, "steps": self.steps,
-                "data": None if self.data is None else str(Path(self.data).resolve())}
+                "data": None if self.data is None else str(Path(self.data).resolve()), "readout": self.readout}
+
+    @property
+    def column(self) -> str:
+        """The test-error column the table and heat maps rank by: the readout swept."""
+        return "paper_test" if self.readout == "paper" else "selected_test"
 
 
 def dataset(out: Path, config: SweepConfig, progress: bool = True) -> Path:
@@ -179,10 +192,11 @@ def write_rows(path: Path, rows: list[dict]) -> None:
 
 def run_batch(store: Path, config: SweepConfig, neurons: int, factor: int) -> list[dict]:
     """One (size, factor) batch: every grid point x ``config.seeds`` reservoirs, nested selection
-    with the paper's readout beside it."""
+    with the paper's readout beside it (or the paper's alone: the selected columns NaN)."""
     import jax
 
     from rcnav import reservoir as R
+    from rcnav.reservoir.chunks import CHUNK
     from rcnav.reservoir.nested import Readout, nested_cross_validate
 
     e = EXPERIMENTS[config.experiment - 1]
@@ -192,11 +206,17 @@ def run_batch(store: Path, config: SweepConfig, neurons: int, factor: int) -> li
         bias_input=np.zeros(len(points), np.float32), ridge=np.zeros(len(points), np.float32))
     reservoirs = R.make_reservoirs(jax.random.PRNGKey(config.key), config.seeds, inputs.shape[1],
                                    R.Architecture(n_neurons=neurons))
+    task = R.Task(n_classes, reject)
     begin = time.perf_counter()
-    result = nested_cross_validate(reservoirs, grid, inputs, classes, R.Task(n_classes, reject), e.folds, Readout())
+    if config.readout == "paper":
+        paper_confusion, _ = R.cross_validate(reservoirs, grid, inputs, classes, task, e.folds, chunk=CHUNK)
+        selected = np.full(paper_confusion.shape[:2] + (2,), np.nan)
+    else:
+        result = nested_cross_validate(reservoirs, grid, inputs, classes, task, e.folds, Readout())
+        paper_confusion = result.paper_confusion
+        selected = R.rates(result.confusion.sum(axis=2), reject)["error"]      # (H, S, train/test)
     seconds = (time.perf_counter() - begin) / len(points)
-    selected = R.rates(result.confusion.sum(axis=2), reject)["error"]          # (H, S, train/test)
-    paper = R.rates(result.paper_confusion.sum(axis=2), reject)["error"]
+    paper = R.rates(paper_confusion.sum(axis=2), reject)["error"]
     return [{"spectral_radius": float(sr), "input_scaling": float(s), "leak_rate": float(a), "neurons": neurons,
              "resample": factor, "selected_test": float(selected[h, :, 1].mean()),
              "selected_test_sd": float(selected[h, :, 1].std()), "paper_test": float(paper[h, :, 1].mean()),
@@ -238,31 +258,38 @@ def sweep(out: str | Path, config: SweepConfig, progress: bool = True, overwrite
     wanted = {tuple(map(float, (sr, s, a, n, f))) for sr, s, a in config.points() for n, f in batches}
     mine = [r for r in read_rows(out / "sweep.csv") if _key(r) in wanted]
     (out / "sweep.md").write_text(table(mine, config))
-    heat_maps(mine, out)
+    heat_maps(mine, out, config.column)
     return mine
 
 
 def table(rows: list[dict], config: SweepConfig) -> str:
     e = EXPERIMENTS[config.experiment - 1]
-    best = min(rows, key=lambda r: r["selected_test"])
+    best = min(rows, key=lambda r: r[config.column])
+    name = "paper's readout" if config.readout == "paper" else "selected readout"
     lines = [f"# Sweep of exp. {e.id} ({e.world}, {e.task}), {config.seeds} reservoirs per point", "",
-             f"Least mean test error (selected readout): {100 * best['selected_test']:.1f} % at "
+             f"Least mean test error ({name}): {100 * best[config.column]:.1f} % at "
              + ", ".join(f"{a} {best[a]:g}" for a in AXES) + f"; the paper's figure {100 * e.paper_test:.1f} %.", "",
              "| " + " | ".join(a.replace("_", " ") for a in AXES)
              + " | test error, selected | test error, paper's readout | train error, selected "
              "| s per point (compilation included) |",
              "|" + "---:|" * (len(AXES) + 4)]
+    def error(mean, sd=None):       # the paper's readout swept alone has no selected figures
+        if np.isnan(mean):
+            return "—"
+        return f"{100 * mean:.1f} %" if sd is None else f"{100 * mean:.1f} ± {100 * sd:.1f} %"
+
     for r in sorted(rows, key=_key):
         lines.append("| " + " | ".join(f"{r[a]:g}" for a in AXES)
-                     + f" | {100 * r['selected_test']:.1f} ± {100 * r['selected_test_sd']:.1f} %"
-                     f" | {100 * r['paper_test']:.1f} ± {100 * r['paper_test_sd']:.1f} %"
-                     f" | {100 * r['selected_train']:.1f} % | {r['seconds']:.2f} |")
+                     + f" | {error(r['selected_test'], r['selected_test_sd'])}"
+                     f" | {error(r['paper_test'], r['paper_test_sd'])}"
+                     f" | {error(r['selected_train'])} | {r['seconds']:.2f} |")
     return "\n".join(lines) + "\n"
 
 
-def heat_maps(rows: list[dict], out: Path) -> list[Path]:
-    """One figure per pair of axes with several values: the least mean test error (selected
-    readout) over the other axes in each cell, the paper's point circled."""
+def heat_maps(rows: list[dict], out: Path, column: str = "selected_test") -> list[Path]:
+    """One figure per pair of axes with several values: the least mean test error (``column``:
+    the selected readout's or the paper's) over the other axes in each cell, the paper's point
+    circled."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -274,7 +301,7 @@ def heat_maps(rows: list[dict], out: Path) -> list[Path]:
         grid = np.full((len(ys), len(xs)), np.nan)
         for r in rows:
             i, j = ys.index(r[b]), xs.index(r[a])
-            grid[i, j] = np.nanmin([grid[i, j], 100 * r["selected_test"]])
+            grid[i, j] = np.nanmin([grid[i, j], 100 * r[column]])
         fig, ax = plt.subplots(figsize=(max(4.0, 1.6 + 0.9 * len(xs)), max(3.0, 1.4 + 0.6 * len(ys))))
         im = ax.imshow(grid, origin="lower", cmap="viridis_r", aspect="auto")
         for i in range(len(ys)):
@@ -289,7 +316,8 @@ def heat_maps(rows: list[dict], out: Path) -> list[Path]:
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
         ax.set_xlabel(a.replace("_", " "))
         ax.set_ylabel(b.replace("_", " "))
-        ax.set_title("test error %, selected readout\n(each cell: the best over the other axes)", fontsize=9)
+        name = "paper's readout" if column == "paper_test" else "selected readout"
+        ax.set_title(f"test error %, {name}\n(each cell: the best over the other axes)", fontsize=9)
         fig.colorbar(im, ax=ax, label="%")
         fig.tight_layout()
         path = out / f"sweep_{a}_{b}.png"

@@ -180,7 +180,8 @@ def shard_seeds(reservoirs: Reservoir, mesh: Mesh) -> tuple[Reservoir, int]:
 def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.ndarray,
                    classes: np.ndarray, task: Task, n_folds: int, chunk: int = DEFAULT_CHUNK,
                    vectorize: bool | None = None,
-                   progress: Callable[[int], None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   progress: Callable[[int], None] | None = None,
+                   points_at_once: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Cross-validates every reservoir at every hyperparameter point.
 
     Args:
@@ -189,33 +190,81 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
       inputs: (T, n_inputs); classes: (T,) int in [-1, n_classes), -1 = unknown (ignored).
       chunk: most samples harvested at once; a longer sequence takes two passes.
       vectorize: vmap over seeds and grid points (default: on accelerators) or loop.
-      progress: called with the number of samples done after each chunk (each pass).
+      progress: called with the number of samples done after each chunk (each pass; with
+        several groups of points, each group's calls add up to its share of the samples).
+      points_at_once: grid points computed together. Vmapped (an accelerator), the points of
+        one reservoir share its matrix (``harvest`` scales the product by each point's
+        spectral radius), so each step is one matrix-matrix product over them, and memory
+        grows with the points (states and fold sums of each). None: all of them, or on a
+        device that states its memory limit (a GPU) as many as fit it
+        (``memory.fitting_group``). A point's arithmetic does not depend on the others', so
+        on a CPU (points looped over) the groups change nothing; vmapped, a batch of another
+        size may round the float32 products differently in their last bits.
 
     Returns:
       (confusion (H, S, k, 2, C, C) int64 [fold, train/test, true, predicted],
        readouts (H, S, k, N + 1, n_outputs) float64).
     """
+    from .memory import device_budget, fitting_group
+
     inputs, classes = check_inputs(reservoirs, inputs, classes, task)
     if chunk < 1:
         raise ReservoirConfigError(f"chunk = {chunk!r}: must be >= 1")
+    if points_at_once is not None and points_at_once < 1:
+        raise ReservoirConfigError(f"points_at_once = {points_at_once!r}: must be >= 1")
     bounds = tuple(fold_bounds(len(classes), n_folds))
     grid = as_grid(hyper)
     warn_underdetermined(len(classes) - max(np.diff(bounds)), reservoirs.w_unit.shape[-1] + 1, grid.ridge)
     mesh = seed_mesh()
     reservoirs, n_seeds = shard_seeds(reservoirs, mesh)
-    n_padded = reservoirs.w_unit.shape[0]
     vectorize = default_vectorize() if vectorize is None else vectorize
-    fused, first, second, fit = _programs(mesh, bounds, task, vectorize)
+    programs = _programs(mesh, bounds, task, vectorize)
+    n_points = len(grid.spectral_radius)
+    points = lambda a, b: jax.tree.map(lambda v: v[a:b], grid)      # noqa: E731
+    group, compiled = n_points if points_at_once is None else min(points_at_once, n_points), None
+    budget = device_budget() if points_at_once is None and vectorize and n_points > 1 else None
+    if budget is not None:          # as many points at once as the device's memory holds
 
-    def done(confusion, readouts):
-        return (np.asarray(confusion, np.int64)[:, :n_seeds], np.asarray(readouts)[:, :n_seeds])
+        def compile_for(size: int):
+            with jax.enable_x64(True):
+                return _probe(programs, reservoirs, points(0, size), inputs, classes, chunk).compile()
 
+        what = f"neurons = {reservoirs.w_unit.shape[-1]} on {min(len(classes), chunk)} samples"
+        group, compiled = fitting_group(compile_for, n_points, budget, what, unit=f"grid point of {n_seeds} reservoirs")
+    outs = []
+    for a in range(0, n_points, group):
+        b = min(a + group, n_points)
+        share = None if progress is None else (lambda m, f=(b - a) / n_points: progress(m * f))
+        confusion, readouts = _validate(programs, reservoirs, points(a, b), inputs, classes, task, bounds,
+                                        chunk, share, compiled if b - a == group else None)
+        outs.append((np.asarray(confusion, np.int64)[:, :n_seeds], np.asarray(readouts)[:, :n_seeds]))
+    return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
+
+
+def _probe(programs, reservoirs, grid, inputs, classes, chunk):
+    """The lowered program whose memory bounds a group of points: the one-call program for a
+    sequence of at most ``chunk`` samples, else the first pass over a chunk."""
+    fused, first, _, _ = programs
+    if len(classes) <= chunk:
+        return fused.lower(reservoirs, grid, jnp.asarray(inputs), jnp.asarray(classes))
+    h, s, n = len(grid.spectral_radius), *reservoirs.w_unit.shape[:2]
+    u, c = padded(inputs, 0, chunk, chunk), padded(classes, 0, chunk, chunk, -1)
+    return first.lower(reservoirs, jnp.zeros((h, s, n), jnp.float32), grid, jnp.asarray(u), jnp.asarray(c),
+                       jnp.int32(chunk))
+
+
+def _validate(programs, reservoirs, grid, inputs, classes, task, bounds, chunk, progress, probed=None):
+    """``cross_validate`` of one group of grid points (the seeds padded to the mesh); ``probed``:
+    ``_probe``'s program compiled for a group of this size (reused where it is the one-call one)."""
+    fused, first, second, fit = programs
+    n_folds, n_padded = len(bounds) - 1, reservoirs.w_unit.shape[0]
     with jax.enable_x64(True):
         if len(classes) <= chunk:
-            confusion, readouts = fused(reservoirs, grid, jnp.asarray(inputs), jnp.asarray(classes))
+            program = fused if probed is None else probed
+            confusion, readouts = program(reservoirs, grid, jnp.asarray(inputs), jnp.asarray(classes))
             if progress:
                 progress(len(classes))
-            return done(confusion, readouts)
+            return confusion, readouts
 
         def blocks():
             """(fold, length, inputs, classes) chunks, padded to ``chunk`` with class -1."""
@@ -242,7 +291,7 @@ def cross_validate(reservoirs: Reservoir, hyper: Hyperparameters, inputs: np.nda
             confusion += np.asarray(part, np.int64)
             if progress:
                 progress(m)
-        return done(confusion, readouts)
+        return confusion, readouts
 
 
 def _point(hyper: Hyperparameters) -> Hyperparameters:

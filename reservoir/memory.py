@@ -41,14 +41,15 @@ def _size(n: int) -> str:
 
 
 def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: int | None,
-                  what: str) -> tuple[int, object]:
+                  what: str, unit: str = "reservoir") -> tuple[int, object]:
     """The largest balanced number of reservoirs per program that fits ``budget``, and that
     program compiled.
 
     ``compile_for(g)`` compiles the program for ``g`` reservoirs. Starting from all of them,
     the group shrinks in proportion to the measured excess (memory is linear in the group)
     and is balanced over the groups needed (30 seeds that fit 14 at a time run as 3 x 10).
-    ``what`` names the workload in the error raised when even one reservoir does not fit.
+    ``what`` names the workload in the error raised when even one ``unit`` does not fit (the
+    same search groups grid points in ``crossval.cross_validate``).
     """
     group = n_seeds
     while True:
@@ -60,7 +61,7 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
             return group, compiled
         if group == 1:
             raise ReservoirConfigError(
-                f"{what}: one reservoir needs {_size(used)} on {jax.local_devices()[0].device_kind}, "
+                f"{what}: one {unit} needs {_size(used)} on {jax.local_devices()[0].device_kind}, "
                 f"over the {_size(budget)} it may use: fewer neurons, fewer samples (a larger "
                 f"resampling factor) or a smaller chunk")
         fits = max(1, math.floor(group * budget / used))

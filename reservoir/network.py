@@ -66,7 +66,11 @@ def make_reservoir(key: jax.Array, n_inputs: int, arch: Architecture = Architect
 
 
 def recurrent_weights(res: Reservoir, hyper: Hyperparameters) -> jax.Array:
-    """W of the network: the unit-radius matrix times the spectral radius."""
+    """W of the network: the unit-radius matrix times the spectral radius.
+
+    ``harvest`` never forms it: it scales the product, ``rho (W_unit x)``, so that the
+    points of a hyperparameter grid vmapped over one reservoir share its matrix (one
+    matrix-matrix product per step, not one matrix per point)."""
     return res.w_unit * jnp.asarray(hyper.spectral_radius, jnp.float32)
 
 
@@ -97,11 +101,12 @@ def harvest(res: Reservoir, hyper: Hyperparameters, inputs: jax.Array,
     n = res.w_unit.shape[0]
     x0 = jnp.zeros((n,), jnp.float32) if x0 is None else x0
     u = inputs.astype(jnp.float32)
-    w_t = recurrent_weights(res, hyper).T
+    w_t = res.w_unit.T
+    rho = jnp.asarray(hyper.spectral_radius, jnp.float32)
     a = jnp.asarray(hyper.leak_rate, jnp.float32)
 
     def step(x, d):
-        x = (1.0 - a) * x + a * jnp.tanh(d + jnp.matmul(x, w_t, precision=HIGHEST))
+        x = (1.0 - a) * x + a * jnp.tanh(d + rho * jnp.matmul(x, w_t, precision=HIGHEST))
         return x, x
 
     def step_reset(x, xs):

@@ -214,6 +214,41 @@ def test_grid_equals_separate_runs(reservoirs):
         assert np.abs(single[0] - conf[i]).sum() <= 2
 
 
+def test_grid_points_vmapped_in_groups_equal_separate_runs(monkeypatch):
+    """Grid points vmapped over one reservoir (one matrix-matrix product per step, each point's
+    product scaled by its spectral radius), in groups bounded by a device budget, equal the
+    points run one by one; a budget too small for one point is refused by name."""
+    from rcnav.reservoir import crossval, memory
+
+    u = smooth_inputs(400, seed=5)
+    classes = classes_from(u, 4)
+    task = R.Task(4, reject=False)
+    res = R.make_reservoirs(jax.random.PRNGKey(4), 2, N_IN, R.Architecture(n_neurons=30))   # 200 > 31 weights
+    grid = R.hyperparameter_grid(spectral_radius=[0.0, 0.5, 0.95, 1.2], leak_rate=[1.0, 0.5], input_scaling=[1.0])
+    alone = np.stack([R.cross_validate(res, R.Hyperparameters(*(float(v[i]) for v in grid)), u, classes, task, 2,
+                                       vectorize=False)[0][0] for i in range(8)])
+    lone, _ = R.cross_validate(res, grid, u, classes, task, 2, vectorize=False, points_at_once=3)
+    np.testing.assert_array_equal(lone, alone)           # looped: the groups change nothing
+    for chunk in (400, 150):                             # one call, and two passes over chunks
+        programs = crossval._programs(crossval.seed_mesh(), tuple(crossval.fold_bounds(400, 2)), task, True)
+        with jax.enable_x64(True):
+            three = memory.program_bytes(crossval._probe(programs, res, jax.tree.map(lambda v: v[:3], grid), u,
+                                                         classes, chunk).compile())
+        monkeypatch.setattr(memory, "device_budget", lambda: three)      # room for 3 of the 8 points
+        sizes, validate = [], crossval._validate
+        monkeypatch.setattr(crossval, "_validate", lambda p, r, g, *a: sizes.append(len(g.leak_rate)) or
+                            validate(p, r, g, *a))
+        groups, _ = R.cross_validate(res, grid, u, classes, task, 2, chunk=chunk, vectorize=True)
+        monkeypatch.setattr(crossval, "_validate", validate)
+        assert sizes == [3, 3, 2] and groups.shape == alone.shape
+        assert np.abs(groups - alone).sum(axis=(2, 3, 4, 5)).max() <= 2
+    monkeypatch.setattr(memory, "device_budget", lambda: 1)
+    with pytest.raises(R.ReservoirConfigError, match="neurons = 30 on 150 samples: one grid point of 2 reservoirs"):
+        R.cross_validate(res, grid, u, classes, task, 2, chunk=150, vectorize=True)
+    with pytest.raises(R.ReservoirConfigError, match="points_at_once = 0"):
+        R.cross_validate(res, grid, u, classes, task, 2, points_at_once=0)
+
+
 @pytest.mark.subprocess
 def test_seeds_split_over_devices_equal_one_device(tmp_path, reservoirs):
     """The same cross-validation on 4 CPU devices (a subprocess) gives the same counts."""

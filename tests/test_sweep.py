@@ -80,11 +80,28 @@ def test_sweep_rows_are_separate_trainings_and_a_killed_sweep_continues(store, t
     assert sorted(p.name for p in out.glob("sweep_*.png")) == ["sweep_spectral_radius_resample.png"]
 
 
+@pytest.mark.slow
+def test_the_paper_readout_swept_alone_is_the_nested_sweeps_paper_column(store, tmp_path):
+    grid = {**GRID, "resample": (100,)}
+    nested = S.sweep(tmp_path / "nested", S.SweepConfig(data=str(store), **grid), progress=False)
+    paper = S.sweep(tmp_path / "paper", S.SweepConfig(data=str(store), readout="paper", **grid), progress=False)
+    assert [S._key(r) for r in paper] == [S._key(r) for r in nested]
+    assert [r["paper_test"] for r in paper] == [r["paper_test"] for r in nested]
+    assert [r["paper_test_sd"] for r in paper] == [r["paper_test_sd"] for r in nested]
+    assert all(np.isnan(r["selected_test"]) for r in paper)
+    md = (tmp_path / "paper" / "sweep.md").read_text()
+    assert "Least mean test error (paper's readout)" in md and "| — | " in md
+    with pytest.raises(S.SweepError, match="readout 'paper' -> 'nested'"):
+        S.sweep(tmp_path / "paper", S.SweepConfig(data=str(store), **grid), progress=False)
+
+
 def test_bad_sweeps_are_refused_by_name(store, tmp_path, capsys):
     with pytest.raises(S.SweepError, match="resample = 7"):
         S.SweepConfig(data=str(store), **{**GRID, "resample": (7,)}).validate()
     with pytest.raises(S.SweepError, match="spectral_radius = .*0.95, 0.95"):
         S.SweepConfig(data=str(store), **{**GRID, "spectral_radius": (0.95, 0.95)}).validate()
+    with pytest.raises(S.SweepError, match="readout = 'ridge'"):
+        S.SweepConfig(data=str(store), readout="ridge", **GRID).validate()
     with pytest.raises(S.SweepError, match="leak_rate"):
         S.SweepConfig(data=str(store), **{**GRID, "leak_rate": (1.5,)}).validate()
     with pytest.raises(S.SweepError, match="data = .*not found"):
