@@ -273,6 +273,7 @@ def table(rows: list[dict], config: SweepConfig) -> str:
              + " | test error, selected | test error, paper's readout | train error, selected "
              "| s per point (compilation included) |",
              "|" + "---:|" * (len(AXES) + 4)]
+
     def error(mean, sd=None):       # the paper's readout swept alone has no selected figures
         if np.isnan(mean):
             return "—"
