@@ -229,19 +229,22 @@ def test_grid_points_vmapped_in_groups_equal_separate_runs(monkeypatch):
                                        vectorize=False)[0][0] for i in range(8)])
     lone, _ = R.cross_validate(res, grid, u, classes, task, 2, vectorize=False, points_at_once=3)
     np.testing.assert_array_equal(lone, alone)           # looped: the groups change nothing
-    for chunk in (400, 150):                             # one call, and two passes over chunks
+    # one call (8 points: the last group smaller than the compiled one), and two passes over
+    # chunks (6 points, fewer programs to compile)
+    for chunk, points, want in ((400, 8, [3, 3, 2]), (150, 6, [3, 3])):
+        part = jax.tree.map(lambda v: v[:points], grid)
         programs = crossval._programs(crossval.seed_mesh(), tuple(crossval.fold_bounds(400, 2)), task, True)
         with jax.enable_x64(True):
             three = memory.program_bytes(crossval._probe(programs, res, jax.tree.map(lambda v: v[:3], grid), u,
                                                          classes, chunk).compile())
-        monkeypatch.setattr(memory, "device_budget", lambda: three)      # room for 3 of the 8 points
+        monkeypatch.setattr(memory, "device_budget", lambda: three)      # room for 3 points
         sizes, validate = [], crossval._validate
         monkeypatch.setattr(crossval, "_validate", lambda p, r, g, *a: sizes.append(len(g.leak_rate)) or
                             validate(p, r, g, *a))
-        groups, _ = R.cross_validate(res, grid, u, classes, task, 2, chunk=chunk, vectorize=True)
+        groups, _ = R.cross_validate(res, part, u, classes, task, 2, chunk=chunk, vectorize=True)
         monkeypatch.setattr(crossval, "_validate", validate)
-        assert sizes == [3, 3, 2] and groups.shape == alone.shape
-        assert np.abs(groups - alone).sum(axis=(2, 3, 4, 5)).max() <= 2
+        assert sizes == want and groups.shape == alone[:points].shape
+        assert np.abs(groups - alone[:points]).sum(axis=(2, 3, 4, 5)).max() <= 2
     monkeypatch.setattr(memory, "device_budget", lambda: 1)
     with pytest.raises(R.ReservoirConfigError, match="neurons = 30 on 150 samples: one grid point of 2 reservoirs"):
         R.cross_validate(res, grid, u, classes, task, 2, chunk=150, vectorize=True)
