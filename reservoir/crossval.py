@@ -255,7 +255,8 @@ def _probe(programs, reservoirs, grid, inputs, classes, chunk):
 
 def _validate(programs, reservoirs, grid, inputs, classes, task, bounds, chunk, progress, probed=None):
     """``cross_validate`` of one group of grid points (the seeds padded to the mesh); ``probed``:
-    ``_probe``'s program compiled for a group of this size (reused where it is the one-call one)."""
+    ``_probe``'s program compiled for a group of this size (the one-call program or the first
+    pass, whichever this sequence takes), reused rather than compiled again."""
     fused, first, second, fit = programs
     n_folds, n_padded = len(bounds) - 1, reservoirs.w_unit.shape[0]
     with jax.enable_x64(True):
@@ -278,7 +279,7 @@ def _validate(programs, reservoirs, grid, inputs, classes, task, bounds, chunk, 
         zeros = jnp.zeros((h, n_padded, size), jnp.float32)
         x, sums = zeros, [None] * n_folds
         for k, m, u, c in blocks():
-            x, part = first(reservoirs, x, grid, u, c, jnp.int32(m))
+            x, part = (first if probed is None else probed)(reservoirs, x, grid, u, c, jnp.int32(m))
             sums[k] = part if sums[k] is None else add_statistics(sums[k], part)
             if progress:
                 progress(m)
