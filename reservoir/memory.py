@@ -42,14 +42,14 @@ def _size(n: int) -> str:
 
 def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: int | None,
                   what: str, unit: str = "reservoir") -> tuple[int, object]:
-    """The largest balanced number of reservoirs per program that fits ``budget``, and that
-    program compiled.
+    """The largest balanced number of units (reservoirs in ``nested_cross_validate``, grid
+    points in ``crossval.cross_validate``) per program that fits ``budget``, and that program
+    compiled.
 
-    ``compile_for(g)`` compiles the program for ``g`` reservoirs. Starting from all of them,
-    the group shrinks in proportion to the measured excess (memory is linear in the group)
-    and is balanced over the groups needed (30 seeds that fit 14 at a time run as 3 x 10).
-    ``what`` names the workload in the error raised when even one ``unit`` does not fit (the
-    same search groups grid points in ``crossval.cross_validate``).
+    ``compile_for(g)`` compiles the program for ``g`` of the ``n_seeds`` units. Starting from
+    all of them, the group shrinks in proportion to the measured excess (memory is linear in
+    the group) and is balanced over the groups needed (30 seeds that fit 14 at a time run as
+    3 x 10). ``what`` names the workload in the error raised when even one ``unit`` does not fit.
     """
     group = n_seeds
     while True:
