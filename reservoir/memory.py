@@ -53,7 +53,15 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
     """
     group = n_seeds
     while True:
-        compiled = compile_for(group)
+        compiled = _compiled(compile_for, group)
+        if compiled is None:            # the compiler itself ran out of device memory: halve
+            if group == 1:
+                raise ReservoirConfigError(
+                    f"{what}: the program of one {unit} does not compile in the device memory of "
+                    f"{jax.local_devices()[0].device_kind}: fewer neurons, fewer samples (a larger "
+                    f"resampling factor) or a smaller chunk")
+            group = _balanced(n_seeds, -(-group // 2), group)
+            continue
         if budget is None:
             return group, compiled
         used = program_bytes(compiled)
@@ -64,6 +72,23 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
                 f"{what}: one {unit} needs {_size(used)} on {jax.local_devices()[0].device_kind}, "
                 f"over the {_size(budget)} it may use: fewer neurons, fewer samples (a larger "
                 f"resampling factor) or a smaller chunk")
-        fits = max(1, math.floor(group * budget / used))
-        groups = -(-n_seeds // fits)
-        group = min(group - 1, -(-n_seeds // groups))
+        group = _balanced(n_seeds, max(1, math.floor(group * budget / used)), group)
+
+
+def _balanced(n_units: int, fits: int, group: int) -> int:
+    """The group size, below ``group``, that splits ``n_units`` into as few even groups as
+    groups of ``fits`` need."""
+    groups = -(-n_units // fits)
+    return min(group - 1, -(-n_units // groups))
+
+
+def _compiled(compile_for: Callable[[int], object], group: int):
+    """``compile_for(group)``, or None where compiling it ran out of device memory (XLA's GPU
+    autotuner allocates the program's buffers to time its kernels: a program far over the
+    device's memory fails there, before ``memory_analysis`` can be asked)."""
+    try:
+        return compile_for(group)
+    except jax.errors.JaxRuntimeError as e:
+        if "RESOURCE_EXHAUSTED" not in str(e):
+            raise
+        return None

@@ -44,6 +44,35 @@ def test_no_reservoir_fits_names_the_workload_and_the_sizes():
         memory.fitting_group(_fake(200_000, 1_000_000, []), 30, 2 ** 19, "neurons = 2000 on 9000 samples")
 
 
+def test_a_program_the_compiler_cannot_fit_is_halved():
+    """XLA's GPU autotuner allocates a program's buffers while compiling it: a group far over the
+    device's memory fails in ``compile()`` (RESOURCE_EXHAUSTED) before its memory can be asked.
+    Such a group halves (balanced) until one compiles, then the budget decides as before; any
+    other compile error propagates, and one unit that cannot compile is refused by name."""
+    compiled, fits = [], _fake(200, 1_000, [])
+
+    def compile_for(g):
+        compiled.append(g)
+        if g > 10:
+            raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory while trying to allocate 103.27GiB")
+        return fits(g)
+
+    group, program = memory.fitting_group(compile_for, 128, 7_300, "neurons = 2000")
+    assert compiled == [128, 64, 32, 16, 8, 7] and group == program.group == 7     # 8 compiles, 8.2 kB > 7.3 kB
+    group, _ = memory.fitting_group(compile_for, 30, None, "neurons = 2000")
+    assert group == 8                                        # 30 -> 15 -> 8: no budget stated, the compiler decides
+
+    def broken(g):
+        raise jax.errors.JaxRuntimeError("INVALID_ARGUMENT: not a memory error")
+    with pytest.raises(jax.errors.JaxRuntimeError, match="INVALID_ARGUMENT"):
+        memory.fitting_group(broken, 30, 10 ** 9, "neurons = 2000")
+
+    def never(g):
+        raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory")
+    with pytest.raises(ReservoirConfigError, match=r"neurons = 4000: the program of one grid point does not compile"):
+        memory.fitting_group(never, 5, 10 ** 9, "neurons = 4000", unit="grid point")
+
+
 def test_the_cpu_states_no_limit():
     if jax.default_backend() == "cpu":
         assert memory.device_budget() is None
