@@ -311,14 +311,14 @@ def heat_maps(rows: list[dict], out: Path, column: str = "selected_test") -> lis
                         color="white" if grid[i, j] > np.nanmean(grid) else "black")
         if PAPER_POINT[a] in xs and PAPER_POINT[b] in ys:
             ax.scatter([xs.index(PAPER_POINT[a])], [ys.index(PAPER_POINT[b])], s=600, facecolors="none",
-                       edgecolors="red", linewidths=2, label="the paper's values")
-            ax.legend(loc="upper right", fontsize=7)
+                       edgecolors="red", linewidths=2)
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
         ax.set_xlabel(a.replace("_", " "))
         ax.set_ylabel(b.replace("_", " "))
         name = "paper's readout" if column == "paper_test" else "selected readout"
-        ax.set_title(f"test error %, {name}\n(each cell: the best over the other axes)", fontsize=9)
+        circled = ", the paper's values circled" if PAPER_POINT[a] in xs and PAPER_POINT[b] in ys else ""
+        ax.set_title(f"test error %, {name}\n(each cell: the best over the other axes{circled})", fontsize=9)
         fig.colorbar(im, ax=ax, label="%")
         fig.tight_layout()
         path = out / f"sweep_{a}_{b}.png"
