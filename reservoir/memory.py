@@ -48,8 +48,8 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
 
     ``compile_for(g)`` compiles the program for ``g`` of the ``n_seeds`` units. Starting from
     all of them, the group shrinks in proportion to the measured excess (memory is linear in
-    the group) and is balanced over the groups needed (30 seeds that fit 14 at a time run as
-    3 x 10). ``what`` names the workload in the error raised when even one ``unit`` does not fit.
+    the group), or halves where the compile itself runs out of device memory, and is balanced
+    over the groups needed (30 seeds that fit 14 at a time run as 3 x 10). ``what`` names the workload in the error raised when even one ``unit`` does not fit.
     """
     group = n_seeds
     while True:
