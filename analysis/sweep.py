@@ -309,7 +309,8 @@ def heat_maps(rows: list[dict], out: Path, column: str = "selected_test") -> lis
             for j in range(len(xs)):
                 ax.text(j, i, f"{grid[i, j]:.1f}", ha="center", va="center", fontsize=8,
                         color="white" if grid[i, j] > np.nanmean(grid) else "black")
-        if PAPER_POINT[a] in xs and PAPER_POINT[b] in ys:
+        marked = PAPER_POINT[a] in xs and PAPER_POINT[b] in ys
+        if marked:
             ax.scatter([xs.index(PAPER_POINT[a])], [ys.index(PAPER_POINT[b])], s=600, facecolors="none",
                        edgecolors="red", linewidths=2)
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
@@ -317,7 +318,7 @@ def heat_maps(rows: list[dict], out: Path, column: str = "selected_test") -> lis
         ax.set_xlabel(a.replace("_", " "))
         ax.set_ylabel(b.replace("_", " "))
         name = "paper's readout" if column == "paper_test" else "selected readout"
-        circled = ", the paper's values circled" if PAPER_POINT[a] in xs and PAPER_POINT[b] in ys else ""
+        circled = ", the paper's values circled" if marked else ""
         ax.set_title(f"test error %, {name}\n(each cell: the best over the other axes{circled})", fontsize=9)
         fig.colorbar(im, ax=ax, label="%")
         fig.tight_layout()

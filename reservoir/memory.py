@@ -20,6 +20,7 @@ import jax
 from .config import ReservoirConfigError
 
 MEMORY_SHARE = 0.9      # of the device's limit: room for the allocator's fragmentation and the host copies
+REMEDY = "fewer neurons, fewer samples (a larger resampling factor) or a smaller chunk"
 
 
 def device_budget() -> int | None:
@@ -49,7 +50,8 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
     ``compile_for(g)`` compiles the program for ``g`` of the ``n_seeds`` units. Starting from
     all of them, the group shrinks in proportion to the measured excess (memory is linear in
     the group), or halves where the compile itself runs out of device memory, and is balanced
-    over the groups needed (30 seeds that fit 14 at a time run as 3 x 10). ``what`` names the workload in the error raised when even one ``unit`` does not fit.
+    over the groups needed (30 seeds that fit 14 at a time run as 3 x 10). ``what`` names the
+    workload in the error raised when even one ``unit`` does not fit.
     """
     group = n_seeds
     while True:
@@ -58,8 +60,7 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
             if group == 1:
                 raise ReservoirConfigError(
                     f"{what}: the program of one {unit} does not compile in the device memory of "
-                    f"{jax.local_devices()[0].device_kind}: fewer neurons, fewer samples (a larger "
-                    f"resampling factor) or a smaller chunk")
+                    f"{jax.local_devices()[0].device_kind}: {REMEDY}")
             group = _balanced(n_seeds, -(-group // 2), group)
             continue
         if budget is None:
@@ -70,8 +71,7 @@ def fitting_group(compile_for: Callable[[int], object], n_seeds: int, budget: in
         if group == 1:
             raise ReservoirConfigError(
                 f"{what}: one {unit} needs {_size(used)} on {jax.local_devices()[0].device_kind}, "
-                f"over the {_size(budget)} it may use: fewer neurons, fewer samples (a larger "
-                f"resampling factor) or a smaller chunk")
+                f"over the {_size(budget)} it may use: {REMEDY}")
         group = _balanced(n_seeds, max(1, math.floor(group * budget / used)), group)
 
 
