@@ -11,13 +11,15 @@ falls from 19.9 M to 13.1 M env-steps/s on an H100
 
 :func:`step` is ``mjx.step`` for the models the simulators step (sensor pass off, touch
 readings from ``touch_mjx``) with ``mjx.solve`` split at its while loop. Unbatched it is
-``mjx.solve``'s computation. Under ``vmap`` (a ``custom_vmap`` rule) every element starts
-its solve as ``mjx.solve`` does (warm start, first context); the elements whose loop would
-run at least once (``_unsolved``: the loop's own condition) are gathered, at most
-``capacity`` of them, their loops run on that small batch, and the results are gathered
-back (``searchsorted`` over the running count: gathers, no scatter). More than
-``capacity`` unsolved elements in one step run the loop over the whole batch, as MJX
-does. Each element goes through the same iterations as in ``mjx.solve``: on the CPU the
+``mjx.solve``'s computation. Under ``vmap`` (a ``custom_vmap`` rule) an element whose
+constraint rows are all empty (no contact penetrates: MJX zeroes such a contact's rows) and
+whose gradient is already below the tolerance is solved without ``mjx.solve``'s three
+constraint contexts (``_free_start``: the warm start chosen by the Gauss cost, the forces
+zero, as those contexts give for empty rows); the other elements, at most ``capacity`` of
+them, are gathered, started and iterated as in ``mjx.solve`` on that small batch, and the
+results are gathered back (``searchsorted`` over the running count: gathers, no scatter).
+More than ``capacity`` of them in one step start and iterate the whole batch, as MJX
+does. Each element goes through the same operations as in ``mjx.solve``: on the CPU the
 step is ``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts);
 on a GPU, where MJX's last bits depend on the batch size, an element iterated in the small
 batch rounds differently (on an H100, 198 of 65,536 ``maze64_moving`` robots ended elsewhere
@@ -44,17 +46,51 @@ CAPACITY_FRACTION = 1 / 64
 
 def compacts(model: mujoco.MjModel) -> bool:
     """Whether :func:`step` steps ``model``: its sensor stage off (the simulators' touch
-    readings come from ``touch_mjx``), the Newton solver, the implicitfast integrator."""
+    readings come from ``touch_mjx``), the Newton solver, the implicitfast integrator, the
+    pyramidal cone, and contacts its only constraint rows (no equality, friction-loss or
+    limit rows: ``_free_start`` takes an element without a penetrating contact to have
+    empty rows only)."""
     return bool(model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
                 and model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
                 and model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-                and model.opt.iterations > 1)
+                and model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+                and model.opt.iterations > 1
+                and model.neq == 0 and model.ntendon == 0 and not model.dof_frictionloss.any()
+                and not model.jnt_limited.any())
 
 
 def _solver():
     load_mjx()
     from mujoco.mjx._src import math, solver
     return math, solver
+
+
+def _free(d):
+    """Whether every constraint row of ``d`` is empty: a zero Jacobian and a zero reference
+    acceleration (MJX zeroes both in the rows of a contact that does not penetrate). Such
+    rows are never active and add nothing to ``mjx.solve``'s costs, forces or gradient."""
+    return ~(jnp.any(d._impl.efc_J != 0) | jnp.any(d._impl.efc_aref != 0))
+
+
+def _free_start(m, d):
+    """``mjx.solve``'s start and loop condition for an element whose rows are all empty
+    (``_free``), without its three constraint contexts: the warm start chosen by the Gauss
+    cost alone (the rows' cost is +0), the constraint forces zero, the gradient ``M qacc -
+    qfrc_smooth``. Returns (what ``_kept`` keeps, whether the loop would run)."""
+    math, solver = _solver()
+    support = solver.support
+
+    def gauss(qacc):                 # _update_constraint's Gauss cost at ``qacc``, and M qacc
+        ma = support.mul_m(m, d, qacc)
+        return ma, 0.5 * jnp.dot(ma - d.qfrc_smooth, qacc - d.qacc_smooth)
+
+    qacc = d.qacc_smooth
+    if not m.opt.disableflags & solver.DisableBit.WARMSTART:
+        qacc = jnp.where(gauss(d.qacc_warmstart)[1] < gauss(d.qacc_smooth)[1], d.qacc_warmstart, d.qacc_smooth)
+    grad = gauss(qacc)[0] - d.qfrc_smooth
+    # _unsolved with the first context's costs: the improvement is infinite (from cost inf)
+    unsolved = ~(math.norm(grad) / _trace_m(m, d) < m.opt.tolerance)
+    return (qacc, jnp.zeros_like(d.qfrc_constraint), jnp.zeros_like(d._impl.efc_force)), unsolved
 
 
 def _start(m, d):
@@ -117,36 +153,42 @@ def solve(m, d):
 
 @solve.def_vmap
 def _solve_batch(axis_size, in_batched, m, d):
-    m_batched, _ = in_batched                              # the model is batched where its geoms move
-    m_axes, d_axes = jax.tree.map(lambda b: 0 if b else None, in_batched)
-    d, ctx = jax.vmap(_start, in_axes=(m_axes, d_axes))(m, d)     # every leaf batched from here
-    unsolved = jax.vmap(_unsolved, in_axes=(m_axes, 0, 0))(m, d, ctx)
+    m_batched, d_batched = in_batched                      # the model is batched where its geoms move
+    m_axes = jax.tree.map(lambda b: 0 if b else None, m_batched)
+    d = jax.tree.map(lambda x, b: x if b else jnp.broadcast_to(x, (axis_size,) + x.shape), d, d_batched)
+    # an element with empty rows that the loop would leave as it starts is solved here; the
+    # others (a penetrating contact, or a gradient left) start and iterate as in mjx.solve
+    free_kept, free_unsolved = jax.vmap(_free_start, in_axes=(m_axes, 0))(m, d)
+    solving = ~jax.vmap(_free)(d) | free_unsolved
     capacity = max(1, int(axis_size * CAPACITY_FRACTION))
-    rank = jnp.cumsum(unsolved.astype(jnp.int32))          # the running count of unsolved elements
+    rank = jnp.cumsum(solving.astype(jnp.int32))          # the running count of elements solved apart
 
-    def nobody(ctx):
-        return _kept(ctx)
-
-    def everyone(ctx):
+    def solved(m, d):
+        d, ctx = jax.vmap(_start, in_axes=(m_axes, 0))(m, d)
         return _kept(jax.vmap(_loop, in_axes=(m_axes, 0, 0))(m, d, ctx))
 
-    def apart(ctx):
-        # the k-th unsolved element: the first whose running count reaches k + 1
+    def nobody():
+        return free_kept
+
+    def everyone():
+        return solved(m, d)
+
+    def apart():
+        # the k-th element to solve: the first whose running count reaches k + 1
         picked = jnp.minimum(jnp.searchsorted(rank, jnp.arange(1, capacity + 1), side="left"), axis_size - 1)
         m_picked = jax.tree.map(lambda x, b: x[picked] if b else x, m, m_batched)
-        d_picked, ctx_picked = jax.tree.map(lambda x: x[picked], (d, ctx))
-        solved = _kept(jax.vmap(_loop, in_axes=(m_axes, 0, 0))(m_picked, d_picked, ctx_picked))
-        slot = jnp.maximum(rank - 1, 0)                    # each unsolved element's place in ``solved``
-        return jax.tree.map(lambda s, c: jnp.where(_column(unsolved, c), s[slot], c), solved, _kept(ctx))
+        kept = solved(m_picked, jax.tree.map(lambda x: x[picked], d))
+        slot = jnp.maximum(rank - 1, 0)                    # each solved element's place in ``kept``
+        return jax.tree.map(lambda s, c: jnp.where(_column(solving, c), s[slot], c), kept, free_kept)
 
-    kept = jax.lax.switch(branch(rank[-1], capacity), (nobody, apart, everyone), ctx)
+    kept = jax.lax.switch(branch(rank[-1], capacity), (nobody, apart, everyone))
     out = _finish(d, kept)
     return out, jax.tree.map(lambda _: True, out)
 
 
-def branch(unsolved: jax.Array, capacity: int) -> jax.Array:
-    """0: no element unsolved, 1: at most ``capacity`` (iterated apart), 2: more (the whole batch)."""
-    return jnp.where(unsolved == 0, 0, jnp.where(unsolved > capacity, 2, 1))
+def branch(solving: jax.Array, capacity: int) -> jax.Array:
+    """0: no element to solve, 1: at most ``capacity`` (solved apart), 2: more (the whole batch)."""
+    return jnp.where(solving == 0, 0, jnp.where(solving > capacity, 2, 1))
 
 
 def _column(flags, x):
