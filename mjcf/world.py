@@ -36,13 +36,17 @@ LS_ITERATIONS = 8
 MOVERS = ("mocap", "geoms")    # how targets and dynamic obstacles are modelled (build_mjcf)
 
 
-def build_mjcf(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap") -> mjcf.RootElement:
+def build_mjcf(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap",
+               markers: bool = True) -> mjcf.RootElement:
     """Composes the world and the robot into one MJCF model.
 
     ``rangefinders``: the robot's 17 rangefinder sensors (see ``compile_model``).
     ``movers``: targets and dynamic obstacles as ``"mocap"`` bodies, each with one geom at
     its origin (the exported MJCF, the C backend, the renderer), or as those ``"geoms"``
     on the world body (``sim.backend_mjx``). Geom ids and properties are the same in both.
+    ``markers``: the sites that show the location points and event segments (for viewers
+    and videos; nothing senses them). Without them (``sim.backend_mjx``) the robot's sites
+    are the model's only ones.
     """
     if movers not in MOVERS:
         raise ValueError(f"movers = {movers!r}: must be one of {MOVERS}")
@@ -98,10 +102,10 @@ def build_mjcf(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap"
         z = C.OBSTACLE_HALF_HEIGHT
         mover(C.obstacle_body(i), (*o.p0, z), type="box", size=(*o.half_size, z), rgba=C.RGBA[C.CLASS_OBSTACLE],
               group=C.GROUP_OBSTACLE, contype=C.WORLD_CONTYPE, conaffinity=C.WORLD_CONAFFINITY)
-    for i, (x, y) in enumerate(spec.location_points):
+    for i, (x, y) in enumerate(spec.location_points if markers else ()):
         root.worldbody.add("site", name=f"location_{i:02d}", type="box", pos=(x, y, 0.001),
                            size=(0.03, 0.03, 0.001), rgba=(0.1, 0.6, 0.1, 1), group=C.GROUP_MARKER)
-    for e in spec.events:
+    for e in spec.events if markers else ():
         root.worldbody.add("site", name=f"event_{e.id}", type="capsule",
                            fromto=(*e.p0, 0.002, *e.p1, 0.002), size=(0.01,),
                            rgba=(0.8, 0.1, 0.8, 0.6), group=C.GROUP_MARKER)
@@ -124,14 +128,15 @@ def wall_boxes(spec: WorldSpec) -> list[tuple[float, float, float, float]]:
     return boxes
 
 
-def compile_model(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap") -> mujoco.MjModel:
+def compile_model(spec: WorldSpec, rangefinders: bool = True, movers: str = "mocap",
+                  markers: bool = True) -> mujoco.MjModel:
     """Compiles the world's MJCF into an ``MjModel`` (arguments: ``build_mjcf``).
 
     The simulators compile it without the rangefinder sensors (``sim.world.make_world``):
     both backends read distance and hit geom from one own ray pass per step, and the
     sensors would cast every ray a second time (in MJX that was 20 % of a step).
     """
-    root = build_mjcf(spec, rangefinders, movers)
+    root = build_mjcf(spec, rangefinders, movers, markers)
     try:
         return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
     except ValueError as exc:      # MuJoCo's compiler: the first line names the element

@@ -21,7 +21,6 @@ host with it, for resuming.
 
 from __future__ import annotations
 
-import copy
 from functools import partial
 from typing import Iterator
 
@@ -77,10 +76,11 @@ def batch_sharding(batch: int):
 
 def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     """The model MJX steps for ``world``: its own (``movers="mocap"``: MJX's mocap bodies and
-    sensor pass, the tests' reference), or its targets and dynamic obstacles as geoms of the
-    world body (``"geoms"``, the default), placed each step through the robot's own copy of
-    ``geom_pos``. Where the world's only sensors are touch sensors (``touch_from_contacts``),
-    the model's sensor stage is off and ``touch_mjx`` gives them.
+    sensor pass, the tests' reference), or (``"geoms"``, the default) one compiled without
+    the location and event marker sites and with its targets and dynamic obstacles as geoms
+    of the world body, placed each step through the robot's own copy of ``geom_pos``. Where
+    the world's only sensors are touch sensors (``touch_from_contacts``), the model's sensor
+    stage is off and ``touch_mjx`` gives them.
 
     With mocap bodies MJX's kinematics writes their poses into the body poses with
     scatters (``xpos.at[body_mocapid >= 0].set``) and sums the extra bodies' subtrees
@@ -89,24 +89,36 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     static world's two bodies (the world and the chassis); its geoms, their ids and
     properties and its sensors are the world model's (checked here), and each mover geom sits
     where its mocap body's ``mocap_pos`` puts it (``model_ids.mocap_geom``: one geom at the
-    body's origin, unrotated)."""
+    body's origin, unrotated). The marker sites only show the world in viewers and videos;
+    MJX's kinematics would pose each of them at every step (maze64's 64 locations: 64 of
+    its 99 sites, about a tenth of its step on an H200), so the robot's are the only sites
+    left, in their order."""
     if movers not in mjcf.MOVERS:
         raise ValueError(f"movers = {movers!r}: must be one of {mjcf.MOVERS}")
-    if movers == "mocap":
-        return world.model
     own = world.model
-    if own.nmocap == 0:
-        return without_sensor_pass(copy.copy(own)) if touch_from_contacts(own) else own
-    model = mjcf.compile_model(world.spec, rangefinders=False, movers="geoms")
+    if movers == "mocap":
+        return own
+    rangefinders = bool(np.any(own.sensor_type == mujoco.mjtSensor.mjSENS_RANGEFINDER))   # as compiled
+    model = mjcf.compile_model(world.spec, rangefinders=rangefinders, movers="geoms", markers=False)
+
+    def sites(m, ids):
+        return [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, int(i)) for i in ids]
+
+    robot_sites = np.flatnonzero(own.site_bodyid == world.ids.robot_body)
     same = model.ngeom == own.ngeom and all(
         np.array_equal(getattr(model, f), getattr(own, f))
         for f in ("geom_type", "geom_size", "geom_group", "geom_contype", "geom_conaffinity", "geom_rgba",
                   "geom_friction", "geom_solref", "geom_solimp", "geom_condim", "geom_matid"))
     same &= model.opt.timestep == own.opt.timestep and model.opt.integrator == own.opt.integrator
     same &= model.nsensordata == own.nsensordata and all(
-        np.array_equal(getattr(model, f), getattr(own, f)) for f in ("sensor_type", "sensor_adr", "sensor_objid"))
+        np.array_equal(getattr(model, f), getattr(own, f)) for f in ("sensor_type", "sensor_adr"))
+    same &= sites(model, model.sensor_objid) == sites(own, own.sensor_objid)
+    same &= sites(model, range(model.nsite)) == sites(own, robot_sites)
+    same &= all(np.array_equal(getattr(model, f), getattr(own, f)[robot_sites])
+                for f in ("site_type", "site_size", "site_pos", "site_quat"))
     if not same or model.nmocap or model.nbody != own.nbody - own.nmocap:
-        raise ValueError(f"world {world.spec.name!r}: its movers as geoms do not match its model's geoms")
+        raise ValueError(f"world {world.spec.name!r}: its MJX model (movers as geoms, no markers) does not "
+                         "match its model's geoms, sensors and robot sites")
     model.opt.disableflags, model.opt.enableflags = own.opt.disableflags, own.opt.enableflags  # as set on it
     return without_sensor_pass(model) if touch_from_contacts(own) else model
 

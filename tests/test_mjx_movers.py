@@ -124,9 +124,14 @@ def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
     assert static is not worlds("maze64").model and static.opt.disableflags == sensor
     np.testing.assert_array_equal(static.geom_pos, worlds("maze64").model.geom_pos)
     assert mjx_model(world, "mocap") is world.model       # MJX's own movers and sensors: the reference
-    # a model with other sensors (the exported MJCF's rangefinders) keeps MJX's sensor pass
+    # a model with other sensors (the exported MJCF's rangefinders) keeps them and MJX's sensor pass
     exported = dataclasses.replace(worlds("maze64"), model=compile_model(worlds("maze64").spec))
-    assert mjx_model(exported) is exported.model
+    kept = mjx_model(exported)
+    assert not kept.opt.disableflags & sensor
+    np.testing.assert_array_equal(kept.sensor_type, exported.model.sensor_type)
+    # the marker sites (locations, events) are left out: the robot's sites are the only ones
+    assert world.model.nsite == 35 + 64 and model.nsite == static.nsite == 35
+    assert np.all(model.site_bodyid == model.body("robot/chassis").id)
     with pytest.raises(ValueError, match="movers = 'bodies'"):
         mjx_model(world, "bodies")
 
