@@ -12,6 +12,7 @@ trace and the compiled program's text are kept in ``--keep`` for a closer look.
 
     python bench/kernel_profile.py [--world maze64] [--batch 65536] [--steps 200] [--top 30]
                                    [--nondeterministic] [--keep DIR] [--out FILE]
+    python bench/kernel_profile.py --saved TRACE.json.gz CHUNK.hlo.gz [--world ...] [--batch ...] [--steps ...]
 """
 
 from __future__ import annotations
@@ -99,14 +100,55 @@ def function_of(source: str) -> str:
     return source.rsplit(":", 1)[0]
 
 
-def device_events(trace_dir: str, plane: str = "/device:") -> list[dict]:
-    """The kernel events of the device planes (names containing ``plane``) of the trace
-    written under ``trace_dir``."""
-    path = glob.glob(os.path.join(trace_dir, "**", "*.trace.json.gz"), recursive=True)[0]
-    trace = json.load(gzip.open(path))
+def device_events(trace_path: str, plane: str = "/device:") -> list[dict]:
+    """The kernel events of the device planes (names containing ``plane``) of a trace
+    (``*.trace.json.gz``, or a folder holding one)."""
+    if os.path.isdir(trace_path):
+        trace_path = glob.glob(os.path.join(trace_path, "**", "*.trace.json.gz"), recursive=True)[0]
+    trace = json.load(gzip.open(trace_path))
     devices = {e["pid"] for e in trace["traceEvents"]
                if e.get("ph") == "M" and e.get("name") == "process_name" and plane in e["args"]["name"]}
     return [e for e in trace["traceEvents"] if e.get("ph") == "X" and e.get("pid") in devices]
+
+
+def instruction_of(kernel: str, names: dict[str, str]) -> str:
+    """The HLO instruction a kernel event ran: a fusion's kernel is named after it (dots as
+    underscores, a ``__N`` suffix where it is split); a library kernel (cuBLAS, cuSOLVER)
+    keeps its own name (inside a command buffer the event's ``hlo_op`` is the buffer)."""
+    return names.get(re.sub(r"__\d+$", "", kernel), kernel)
+
+
+def table(events: list[dict], text: str, env_steps: int, top: int) -> list[str]:
+    """Rows of the two tables: the top instructions by device time, and time by function."""
+    sources = op_sources(text)
+    names = {n.replace(".", "_"): n for n in sources}
+    by_op: dict[str, float] = collections.defaultdict(float)
+    count: dict[str, int] = collections.defaultdict(int)
+    for e in events:
+        op = instruction_of(e["name"], names)
+        by_op[op] += e["dur"] * 1e3          # microseconds -> ns
+        count[op] += 1
+    total = sum(by_op.values())
+    by_function: dict[str, float] = collections.defaultdict(float)
+    rows = []
+    for op, ns in sorted(by_op.items(), key=lambda kv: -kv[1]):
+        lines_of = sources.get(op, collections.Counter())
+        functions = collections.Counter()
+        for source, k in lines_of.items():
+            functions[function_of(source)] += k
+        by_function[functions.most_common(1)[0][0] if functions else op[:60]] += ns
+        if len(rows) < top:
+            rows.append((op[:70], count[op], ns / env_steps, ", ".join(f"{s} x{k}" for s, k in lines_of.most_common(3))))
+    lines = [f"device kernel time {total / env_steps:.1f} ns per env-step ({len(events):,} kernel events, "
+             f"{len(by_op)} kernels)", "",
+             "| kernel (HLO instruction) | launches | ns per env-step | source lines of its ops (count) |",
+             "|---|---:|---:|---|"]
+    lines += [f"| {op} | {n:,} | {ns:.2f} | {s} |" for op, n, ns, s in rows]
+    lines += ["", "| function (of most of a kernel's ops; a library kernel by name) | ns per env-step | share |",
+              "|---|---:|---:|"]
+    lines += [f"| {f} | {ns / env_steps:.2f} | {ns / total:.1%} |"
+              for f, ns in sorted(by_function.items(), key=lambda kv: -kv[1])[:top]]
+    return lines
 
 
 def main() -> None:
@@ -117,8 +159,17 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=30)
     parser.add_argument("--keep", help="folder for the trace and the compiled program's text")
     parser.add_argument("--plane", default="/device:", help="the trace's planes to sum (a CPU run: /host:CPU)")
+    parser.add_argument("--saved", nargs=2, metavar=("TRACE", "HLO"),
+                        help="tables of a kept trace (.trace.json.gz) and program text (.hlo.txt or .gz): no run")
     parser.add_argument("--out")
     args = parse_with_kernels(parser)
+    env_steps = args.batch * args.steps
+    if args.saved:
+        trace, hlo = args.saved
+        text = (gzip.open(hlo, "rt") if hlo.endswith(".gz") else open(hlo)).read()
+        emit([f"Kernels of a kept MJX chunk trace ({trace}), {args.world}, batch {args.batch:,}, {args.steps} steps",
+              ""] + table(device_events(trace, args.plane), text, env_steps, args.top), args.out)
+        return
     keep = args.keep or tempfile.mkdtemp()
     os.makedirs(keep, exist_ok=True)
 
@@ -142,37 +193,9 @@ def main() -> None:
     carry = run(carry, 0)                  # from the paper's start (a transient); the traced chunk follows it
     with jax.profiler.trace(os.path.join(keep, "trace")):
         run(carry, args.steps)
-
-    events = device_events(os.path.join(keep, "trace"), args.plane)
-    sources = op_sources(text)
-    env_steps = args.batch * args.steps
-    by_op: dict[str, float] = collections.defaultdict(float)
-    count: dict[str, int] = collections.defaultdict(int)
-    for e in events:
-        op = e.get("args", {}).get("hlo_op") or e["name"]
-        by_op[op] += e["dur"] * 1e3          # microseconds -> ns
-        count[op] += 1
-    total = sum(by_op.values())
-    by_function: dict[str, float] = collections.defaultdict(float)
-    rows = []
-    for op, ns in sorted(by_op.items(), key=lambda kv: -kv[1]):
-        lines_of = sources.get(op, collections.Counter())
-        functions = collections.Counter()
-        for source, k in lines_of.items():
-            functions[function_of(source)] += k
-        by_function[functions.most_common(1)[0][0] if functions else "(no source)"] += ns
-        if len(rows) < args.top:
-            rows.append((op, count[op], ns / env_steps, ", ".join(f"{s} x{k}" for s, k in lines_of.most_common(3))))
-    lines = [f"Kernels of one MJX chunk, {args.world}, batch {args.batch:,}, {args.steps} steps after one chunk, "
-             f"{jax.devices()[0].device_kind}, jax {jax.__version__}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}",
-             "", f"device kernel time {total / env_steps:.1f} ns per env-step ({len(events):,} kernel events, "
-             f"{len(by_op)} instructions)", "",
-             "| instruction | launches | ns per env-step | source lines of its ops (count) |", "|---|---:|---:|---|"]
-    lines += [f"| {op} | {n:,} | {ns:.2f} | {s} |" for op, n, ns, s in rows]
-    lines += ["", "| function (of most of an instruction's ops) | ns per env-step | share |", "|---|---:|---:|"]
-    lines += [f"| {f} | {ns / env_steps:.2f} | {ns / total:.1%} |"
-              for f, ns in sorted(by_function.items(), key=lambda kv: -kv[1])[:args.top]]
-    emit(lines, args.out)
+    emit([f"Kernels of one MJX chunk, {args.world}, batch {args.batch:,}, {args.steps} steps after one chunk, "
+          f"{jax.devices()[0].device_kind}, jax {jax.__version__}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}",
+          ""] + table(device_events(os.path.join(keep, "trace"), args.plane), text, env_steps, args.top), args.out)
 
 
 if __name__ == "__main__":
