@@ -138,7 +138,8 @@ def table(events: list[dict], text: str, env_steps: int, top: int) -> list[str]:
             functions[function_of(source)] += k
         by_function[functions.most_common(1)[0][0] if functions else op[:60]] += ns
         if len(rows) < top:
-            rows.append((op[:70], count[op], ns / env_steps, ", ".join(f"{s} x{k}" for s, k in lines_of.most_common(3))))
+            where = ", ".join(f"{s} x{k}" for s, k in lines_of.most_common(3))
+            rows.append((op[:70], count[op], ns / env_steps, where))
     lines = [f"device kernel time {total / env_steps:.1f} ns per env-step ({len(events):,} kernel events, "
              f"{len(by_op)} kernels)", "",
              "| kernel (HLO instruction) | launches | ns per env-step | source lines of its ops (count) |",
@@ -185,6 +186,7 @@ def main() -> None:
         f.write(text)
 
     def run(carry, start):
+        kidnap = jax.numpy.asarray(runner._kidnap_schedule(start, args.steps))
         carry, out = chunk(runner.model, runner.params, runner.start, carry, runner.keys, jax.numpy.int32(start),
                            kidnap, None)
         jax.block_until_ready(out)

@@ -74,6 +74,14 @@ def batch_sharding(batch: int):
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
 
 
+# the physics options (``MjOption``) the MJX model takes over from the world model
+OPTIONS = ("timestep", "impratio", "tolerance", "ls_tolerance", "noslip_tolerance", "ccd_tolerance",
+           "sleep_tolerance", "gravity", "wind", "magnetic", "density", "viscosity", "o_margin", "o_solref",
+           "o_solimp", "o_friction", "integrator", "cone", "jacobian", "solver", "iterations", "ls_iterations",
+           "noslip_iterations", "ccd_iterations", "sdf_initpoints", "sdf_iterations", "disableflags",
+           "enableflags", "disableactuator", "fricmix", "solmix")
+
+
 def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     """The model MJX steps for ``world``: its own (``movers="mocap"``: MJX's mocap bodies and
     sensor pass, the tests' reference), or (``"geoms"``, the default) one compiled without
@@ -90,9 +98,11 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     properties and its sensors are the world model's (checked here), and each mover geom sits
     where its mocap body's ``mocap_pos`` puts it (``model_ids.mocap_geom``: one geom at the
     body's origin, unrotated). The marker sites only show the world in viewers and videos;
-    MJX's kinematics would pose each of them at every step (maze64's 64 locations: 64 of
-    its 99 sites, about a tenth of its step on an H200), so the robot's are the only sites
-    left, in their order."""
+    MJX's kinematics would pose each of them at every step (maze64's 64 locations are 64 of
+    its 99 sites; on an H200 posing the sites took 3.4 of the step's 35.4 ns per env-step), so
+    the robot's are the only sites left, in their order. The model is compiled from the
+    world's spec: its options are the world model's (copied), other edits made to
+    ``world.model`` after compiling do not reach it."""
     if movers not in mjcf.MOVERS:
         raise ValueError(f"movers = {movers!r}: must be one of {mjcf.MOVERS}")
     own = world.model
@@ -112,14 +122,17 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
     same &= model.opt.timestep == own.opt.timestep and model.opt.integrator == own.opt.integrator
     same &= model.nsensordata == own.nsensordata and all(
         np.array_equal(getattr(model, f), getattr(own, f)) for f in ("sensor_type", "sensor_adr"))
-    same &= sites(model, model.sensor_objid) == sites(own, own.sensor_objid)
+    same &= np.array_equal(model.sensor_objtype, own.sensor_objtype)
+    on_site = own.sensor_objtype == mujoco.mjtObj.mjOBJ_SITE
+    same &= sites(model, model.sensor_objid[on_site]) == sites(own, own.sensor_objid[on_site])
     same &= sites(model, range(model.nsite)) == sites(own, robot_sites)
     same &= all(np.array_equal(getattr(model, f), getattr(own, f)[robot_sites])
                 for f in ("site_type", "site_size", "site_pos", "site_quat"))
     if not same or model.nmocap or model.nbody != own.nbody - own.nmocap:
         raise ValueError(f"world {world.spec.name!r}: its MJX model (movers as geoms, no markers) does not "
                          "match its model's geoms, sensors and robot sites")
-    model.opt.disableflags, model.opt.enableflags = own.opt.disableflags, own.opt.enableflags  # as set on it
+    for option in OPTIONS:                                  # as set on the world model
+        setattr(model.opt, option, getattr(own.opt, option))
     return without_sensor_pass(model) if touch_from_contacts(own) else model
 
 

@@ -15,12 +15,12 @@ readings from ``touch_mjx``) with ``mjx.solve`` split at its while loop. Unbatch
 constraint rows are all empty (no contact penetrates: MJX zeroes such a contact's rows) and
 whose gradient is already below the tolerance is solved without ``mjx.solve``'s three
 constraint contexts (``_free_start``: the warm start chosen by the Gauss cost, the forces
-zero, as those contexts give for empty rows); the other elements, at most ``capacity`` of
+zero, the values those contexts give for empty rows); the other elements, at most ``capacity`` of
 them, are gathered, started and iterated as in ``mjx.solve`` on that small batch, and the
 results are gathered back (``searchsorted`` over the running count: gathers, no scatter).
 More than ``capacity`` of them in one step start and iterate the whole batch, as MJX
-does. Each element goes through the same operations as in ``mjx.solve``: on the CPU the
-step is ``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts);
+does. Each element gets the values ``mjx.solve`` gives it: on the CPU the rollouts (records
+and carries) are ``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts);
 on a GPU, where MJX's last bits depend on the batch size, an element iterated in the small
 batch rounds differently (on an H100, 198 of 65,536 ``maze64_moving`` robots ended elsewhere
 after 12,000 steps), and the same command still gives the same bytes
@@ -48,8 +48,8 @@ def compacts(model: mujoco.MjModel) -> bool:
     """Whether :func:`step` steps ``model``: its sensor stage off (the simulators' touch
     readings come from ``touch_mjx``), the Newton solver, the implicitfast integrator, the
     pyramidal cone, and contacts its only constraint rows (no equality, friction-loss or
-    limit rows: ``_free_start`` takes an element without a penetrating contact to have
-    empty rows only)."""
+    limit rows: ``_free_start`` follows ``mjx.solve`` for rows that are all contact rows;
+    a model with other rows steps with ``mjx.step``)."""
     return bool(model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
                 and model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON
                 and model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -90,6 +90,8 @@ def _free_start(m, d):
     grad = gauss(qacc)[0] - d.qfrc_smooth
     # _unsolved with the first context's costs: the improvement is infinite (from cost inf)
     unsolved = ~(math.norm(grad) / _trace_m(m, d) < m.opt.tolerance)
+    # the forces: +0 as mjx.solve's contexts give them compiled (XLA turns ``x * active`` into a
+    # select), the same values as an eager run's -0; the records and carries compare by value
     return (qacc, jnp.zeros_like(d.qfrc_constraint), jnp.zeros_like(d._impl.efc_force)), unsolved
 
 

@@ -3,6 +3,7 @@ mjx_model``, the default) against MJX's own mocap bodies: the same rollouts up t
 contacts with the obstacles included, and a moving world's step without the scatters
 its mocap bodies cost (``tests/test_mjx_equals_c.py`` checks both against C MuJoCo)."""
 
+import copy
 import dataclasses
 import re
 
@@ -134,6 +135,17 @@ def test_geoms_model_is_the_static_world_with_the_same_geoms(worlds):
     assert np.all(model.site_bodyid == model.body("robot/chassis").id)
     with pytest.raises(ValueError, match="movers = 'bodies'"):
         mjx_model(world, "bodies")
+
+
+def test_mjx_model_takes_the_world_models_options_and_refuses_another_model(worlds):
+    world = worlds("maze64")
+    edited = copy.copy(world.model)
+    edited.opt.iterations, edited.opt.impratio = 7, 3.0
+    model = mjx_model(dataclasses.replace(world, model=edited))
+    assert (model.opt.iterations, model.opt.impratio) == (7, 3.0)
+    # a model that is not the spec's (another world's geoms and sites) is refused
+    with pytest.raises(ValueError, match="'maze64': its MJX model .* does not match"):
+        mjx_model(dataclasses.replace(world, model=worlds("maze64_moving").model))
 
 
 def test_touch_readings_equal_mjx_sensor_pass(worlds):
