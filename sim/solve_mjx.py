@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import mujoco
 from jax.custom_batching import custom_vmap
 
+from .collision_mjx import fwd_position
 from .mjx_import import load_mjx
 
 # unsolved elements a step solves apart, as a fraction of the batch (more: the whole batch)
@@ -198,9 +199,10 @@ def _column(flags, x):
 
 
 def step(m, d):
-    """``mjx.step`` of a model that :func:`compacts` steps, its solve :func:`solve`."""
+    """``mjx.step`` of a model that :func:`compacts` steps, its solve :func:`solve` (and its
+    collision culls ``collision_mjx``'s)."""
     mjx = load_mjx()
-    d = mjx.fwd_position(m, d)
+    d = fwd_position(m, d)
     d = mjx.fwd_velocity(m, d)
     d = mjx.fwd_actuation(m, d)
     d = mjx.fwd_acceleration(m, d)
