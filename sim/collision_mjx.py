@@ -1,4 +1,4 @@
-"""MJX's position stage with its collision culls as ranks instead of sorts.
+"""MJX's collision with its culls as ranks instead of sorts.
 
 ``mjx.collision`` keeps, per group of geom pairs, the ``max_geom_pairs`` pairs whose bounding
 spheres are nearest (``jax.lax.top_k`` of minus their gap) and then the
@@ -12,8 +12,7 @@ place in ``top_k``'s stable total order (IEEE total order of the floats, equal v
 index) is counted with comparisons, and the k first places are read off. It selects and
 computes nothing else, so :func:`collision` gives ``mjx.collision``'s contacts to the bit on
 any device (tests/test_collision_mjx.py against ``top_k`` with ties, signed zeros and NaNs;
-tests/test_solve_mjx.py: rollouts equal to ``mjx.step``'s). :func:`fwd_position` is
-``mjx.fwd_position`` (mujoco-mjx 4.1.0, the pinned release) with this collision.
+tests/test_forward_mjx.py: MJX's position stage to the bit). ``forward_mjx`` steps with it.
 """
 
 from __future__ import annotations
@@ -86,19 +85,3 @@ def collision(m, d):
     contact = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *contacts)
     return d.tree_replace({"_impl.contact": contact})
 
-
-def fwd_position(m, d):
-    """``mjx.fwd_position`` (mujoco-mjx 4.1.0) with :func:`collision`."""
-    load_mjx()
-    from mujoco.mjx._src import constraint, smooth
-
-    d = smooth.kinematics(m, d)
-    d = smooth.com_pos(m, d)
-    d = smooth.camlight(m, d)
-    d = smooth.tendon(m, d)
-    d = smooth.crb(m, d)
-    d = smooth.tendon_armature(m, d)
-    d = smooth.factor_m(m, d)
-    d = collision(m, d)
-    d = constraint.make_constraint(m, d)
-    return smooth.transmission(m, d)

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import mujoco
 from jax.custom_batching import custom_vmap
 
-from .collision_mjx import fwd_position
+from . import forward_mjx
 from .mjx_import import load_mjx
 
 # unsolved elements a step solves apart, as a fraction of the batch (more: the whole batch)
@@ -199,15 +199,15 @@ def _column(flags, x):
 
 
 def step(m, d):
-    """``mjx.step`` of a model that :func:`compacts` steps, its solve :func:`solve` (and its
-    collision culls ``collision_mjx``'s)."""
+    """``mjx.step`` of a model that :func:`compacts` steps, its solve :func:`solve`, its
+    position and acceleration stages and its integrator ``forward_mjx``'s."""
     mjx = load_mjx()
-    d = fwd_position(m, d)
+    d = forward_mjx.fwd_position(m, d)
     d = mjx.fwd_velocity(m, d)
     d = mjx.fwd_actuation(m, d)
-    d = mjx.fwd_acceleration(m, d)
+    d = forward_mjx.fwd_acceleration(m, d)
     if d._impl.efc_J.size == 0:
         d = d.replace(qacc=d.qacc_smooth)
     else:
         d = solve(m, d)
-    return mjx.implicit(m, d)
+    return forward_mjx.implicit(m, d)

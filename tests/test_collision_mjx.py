@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rcnav.sim.backend_mjx import mjx_model
-from rcnav.sim.collision_mjx import collision, fwd_position, smallest
+from rcnav.sim.collision_mjx import collision, smallest
 from rcnav.sim.mjx_import import load_mjx
 
 pytestmark = pytest.mark.mjx
@@ -55,20 +55,3 @@ def test_collision_is_mjx_collision_to_the_bit(worlds):
     for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree.leaves(got)):
         np.testing.assert_array_equal(np.asarray(b), np.asarray(a), err_msg=jax.tree_util.keystr(path))
 
-
-@pytest.mark.slow
-def test_fwd_position_is_mjx_fwd_position_to_the_bit(worlds):
-    mjx = load_mjx()
-    world = worlds("maze64")
-    model = mjx.put_model(mjx_model(world))
-    rng = np.random.default_rng(2)
-    qpos = np.repeat(world.model.key_qpos[0][None], 64, 0)
-    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (64, 2))
-
-    def both(q):
-        d = mjx.make_data(model).replace(qpos=q)
-        return mjx.fwd_position(model, d), fwd_position(model, d)
-
-    want, got = jax.jit(jax.vmap(both))(jnp.asarray(qpos, jnp.float32))
-    for a, b in zip(jax.tree.leaves(want), jax.tree.leaves(got)):
-        np.testing.assert_array_equal(np.asarray(b), np.asarray(a))

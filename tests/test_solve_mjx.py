@@ -6,7 +6,7 @@ import jax
 import numpy as np
 import pytest
 
-from rcnav.sim import solve_mjx
+from rcnav.sim import forward_mjx, solve_mjx
 from test_mjx_movers import STEPS, movers_world, run
 
 pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
@@ -15,6 +15,9 @@ BATCH = 16
 
 
 def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
+    # the solve's split alone: the inertia's factor as MJX's (forward_mjx's unrolled one
+    # rounds otherwise: tests/test_forward_mjx.py)
+    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", False)
     monkeypatch.setattr(solve_mjx, "CAPACITY_FRACTION", 1 / 8)     # capacity 2 of 16: every branch runs
     branches = []
     plain = solve_mjx.branch

@@ -1,0 +1,102 @@
+"""``forward_mjx``: the unrolled factor and solves against ``cho_factor``/``cho_solve`` and
+float64 NumPy; the step's stages as MJX's to the bit with them off, and its rollouts as
+``mjx.step``'s within float32 rounding with them on."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from rcnav.sim import forward_mjx
+from rcnav.sim.backend_mjx import mjx_model
+from rcnav.sim.mjx_import import load_mjx
+from test_mjx_movers import movers_world, run
+
+pytestmark = pytest.mark.mjx
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_cholesky_and_solve_against_jax_and_float64(n):
+    rng = np.random.default_rng(n)
+    g = rng.normal(size=(200, n, n))
+    a = (g @ np.swapaxes(g, 1, 2) + 0.1 * np.eye(n)).astype(np.float32)
+    b = rng.normal(size=(200, n)).astype(np.float32)
+    u = np.asarray(jax.jit(jax.vmap(forward_mjx.cholesky))(a))
+    want = np.asarray(jax.vmap(lambda x: jax.scipy.linalg.cho_factor(x)[0])(a))
+    np.testing.assert_array_equal(np.tril(u, -1), 0)                       # upper, zeros below
+    np.testing.assert_allclose(u, want, rtol=2e-5, atol=2e-5)
+    np.testing.assert_allclose(np.swapaxes(u, 1, 2).astype(np.float64) @ u, a, rtol=1e-5, atol=1e-5)
+    x = np.asarray(jax.jit(jax.vmap(forward_mjx.cho_solve))(u, b))
+    exact = np.linalg.solve(a.astype(np.float64), b.astype(np.float64)[..., None])[..., 0]
+    scale = np.abs(exact).max(axis=-1, keepdims=True) * np.linalg.cond(a.astype(np.float64))[:, None]
+    assert (np.abs(x - exact) <= 1e-6 * scale + 1e-7).all()
+    np.testing.assert_allclose(x, np.asarray(jax.vmap(lambda c, y: jax.scipy.linalg.cho_solve((c, False), y))(want, b)),
+                               rtol=1e-3, atol=1e-4)
+
+
+def test_cholesky_of_an_indefinite_matrix_is_nan():
+    u = np.asarray(forward_mjx.cholesky(jnp.array([[1.0, 2.0], [2.0, 1.0]])))
+    assert np.isnan(u[1, 1])
+
+
+def _stages(model, d, mjx):
+    d = forward_mjx.fwd_position(model, d)
+    d = mjx.fwd_velocity(model, d)
+    d = mjx.fwd_actuation(model, d)
+    d = forward_mjx.fwd_acceleration(model, d)
+    return d, forward_mjx.implicit(model, mjx.solve(model, d))
+
+
+def _mjx_stages(model, d, mjx):
+    d = mjx.fwd_position(model, d)
+    d = mjx.fwd_velocity(model, d)
+    d = mjx.fwd_actuation(model, d)
+    d = mjx.fwd_acceleration(model, d)
+    return d, mjx.implicit(model, mjx.solve(model, d))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("small", [False, True])
+def test_stages_are_mjx_stages(worlds, monkeypatch, small):
+    # 256 robots at random poses and velocities in maze64_moving, some pressing on walls
+    mjx = load_mjx()
+    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", small)
+    world = worlds("maze64_moving")
+    model = mjx.put_model(mjx_model(world))
+    rng = np.random.default_rng(2)
+    n = 256
+    qpos = np.repeat(world.model.key_qpos[0][None], n, 0)
+    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (n, 2))
+    qpos[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    qvel = rng.normal(size=(n, 3)) * [0.3, 0.3, 1.0]
+
+    def both(q, v):
+        d = mjx.make_data(model).replace(qpos=q, qvel=v)
+        return _stages(model, d, mjx), _mjx_stages(model, d, mjx)
+
+    got, want = jax.jit(jax.vmap(both))(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32))
+    assert int((np.asarray(want[0]._impl.contact.dist) < 0).any(axis=1).sum()) > 10   # robots touching
+    for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree.leaves(got)):
+        a, b, name = np.asarray(a), np.asarray(b), jax.tree_util.keystr(path)
+        if small and np.issubdtype(a.dtype, np.floating):
+            np.testing.assert_allclose(b, a, rtol=1e-4, atol=1e-5, err_msg=name)
+        else:
+            np.testing.assert_array_equal(b, a, err_msg=name)
+
+
+@pytest.mark.slow
+def test_unrolled_factor_rollouts_are_mjx_step_within_rounding(monkeypatch):
+    # the compact step with the unrolled factor against it with MJX's, through contacts with
+    # walls and a patrolling box: the same discrete readings, poses by float32 rounding
+    world = movers_world()
+    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", False)
+    chunks_w, carry_w = run(world, "geoms")
+    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", True)
+    chunks_s, carry_s = run(world, "geoms")
+    for (full_w, resets_w), (full_s, resets_s) in zip(chunks_w, chunks_s):
+        np.testing.assert_array_equal(resets_w, resets_s)
+        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
+            np.testing.assert_array_equal(full_w[key], full_s[key], err_msg=key)
+        np.testing.assert_allclose(full_w["pose"], full_s["pose"], rtol=0, atol=1e-4)
+        np.testing.assert_allclose(full_w["distance"], full_s["distance"], rtol=0, atol=1e-3)
+    assert (np.concatenate([full["contact"] for full, _ in chunks_w], axis=1).sum(-1) > 0).sum() > 20
