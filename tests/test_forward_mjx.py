@@ -1,6 +1,6 @@
 """``forward_mjx``: the unrolled factor and solves against ``cho_factor``/``cho_solve`` and
-float64 NumPy; the step's stages as MJX's to the bit with them off, and its rollouts as
-``mjx.step``'s within float32 rounding with them on."""
+float64 NumPy; the step's stages as MJX's to the bit with them off, within float32 rounding
+with them on (rollouts: tests/test_solve_mjx.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +10,6 @@ import pytest
 from rcnav.sim import forward_mjx
 from rcnav.sim.backend_mjx import mjx_model
 from rcnav.sim.mjx_import import load_mjx
-from test_mjx_movers import movers_world, run
 
 pytestmark = pytest.mark.mjx
 
@@ -83,20 +82,3 @@ def test_stages_are_mjx_stages(worlds, monkeypatch, small):
         else:
             np.testing.assert_array_equal(b, a, err_msg=name)
 
-
-@pytest.mark.slow
-def test_unrolled_factor_rollouts_are_mjx_step_within_rounding(monkeypatch):
-    # the compact step with the unrolled factor against it with MJX's, through contacts with
-    # walls and a patrolling box: the same discrete readings, poses by float32 rounding
-    world = movers_world()
-    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", False)
-    chunks_w, carry_w = run(world, "geoms")
-    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", True)
-    chunks_s, carry_s = run(world, "geoms")
-    for (full_w, resets_w), (full_s, resets_s) in zip(chunks_w, chunks_s):
-        np.testing.assert_array_equal(resets_w, resets_s)
-        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
-            np.testing.assert_array_equal(full_w[key], full_s[key], err_msg=key)
-        np.testing.assert_allclose(full_w["pose"], full_s["pose"], rtol=0, atol=1e-4)
-        np.testing.assert_allclose(full_w["distance"], full_s["distance"], rtol=0, atol=1e-3)
-    assert (np.concatenate([full["contact"] for full, _ in chunks_w], axis=1).sum(-1) > 0).sum() > 20

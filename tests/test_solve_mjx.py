@@ -1,6 +1,7 @@
 """``solve_mjx.step`` (the constraint solve only for the robots that need it) against
 ``mjx.step``: the same rollouts to the bit, through all three of its branches (no robot
-unsolved, a few solved apart, more than its capacity: the whole batch)."""
+unsolved, a few solved apart, more than its capacity: the whole batch), with MJX's inertia
+factor; with ``forward_mjx``'s unrolled one, the same rollouts within float32 rounding."""
 
 import jax
 import numpy as np
@@ -15,8 +16,8 @@ BATCH = 16
 
 
 def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
-    # the solve's split alone: the inertia's factor as MJX's (forward_mjx's unrolled one
-    # rounds otherwise: tests/test_forward_mjx.py)
+    # the solve's split alone, the inertia's factor as MJX's: to the bit; then with
+    # forward_mjx's unrolled factor (the default): within float32 rounding
     monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", False)
     monkeypatch.setattr(solve_mjx, "CAPACITY_FRACTION", 1 / 8)     # capacity 2 of 16: every branch runs
     branches = []
@@ -42,3 +43,12 @@ def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
     for a, b in zip(carry_c, carry_w):
         for key in a:
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+    monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", True)
+    chunks_s, _ = run(world, "geoms", seed=5, batch=BATCH, compact_solve=True)
+    for (full_s, resets_s), (full_w, resets_w) in zip(chunks_s, chunks_w):
+        np.testing.assert_array_equal(resets_s, resets_w)
+        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
+            np.testing.assert_array_equal(full_s[key], full_w[key], err_msg=key)
+        np.testing.assert_allclose(full_s["pose"], full_w["pose"], rtol=0, atol=1e-4)
+        np.testing.assert_allclose(full_s["distance"], full_w["distance"], rtol=0, atol=1e-3)
