@@ -209,7 +209,8 @@ class MjxRollout:
     def __init__(self, world: SimWorld, config: RolloutConfig, batch: int, movers: str = "geoms",
                  compact_solve: bool = True):
         """``compact_solve``: the constraint solve of a step only for the elements that
-        need it (``solve_mjx``; ``mjx.step``'s bits on the CPU) where ``solve_mjx.compacts``
+        need it, the collision culls and the inertia's factor without library calls
+        (``solve_mjx``, ``forward_mjx``; ``mjx.step`` within float32 rounding) where ``solve_mjx.compacts``
         the model and the batch is on one device; False: ``mjx.step`` (the benchmarks'
         reference)."""
         self.mjx = mjx = load_mjx()

@@ -20,7 +20,9 @@ them, are gathered, started and iterated as in ``mjx.solve`` on that small batch
 results are gathered back (``searchsorted`` over the running count: gathers, no scatter).
 More than ``capacity`` of them in one step start and iterate the whole batch, as MJX
 does. Each element gets the values ``mjx.solve`` gives it: on the CPU the rollouts (records
-and carries) are ``mjx.step``'s to the bit (tests/test_solve_mjx.py, on trajectories with contacts);
+and carries) are ``mjx.step``'s to the bit with MJX's inertia factor (tests/test_solve_mjx.py,
+on trajectories with contacts; :func:`step`'s stages are ``forward_mjx``'s, whose unrolled
+factor rounds otherwise);
 on a GPU, where MJX's last bits depend on the batch size, an element iterated in the small
 batch rounds differently (on an H100, 198 of 65,536 ``maze64_moving`` robots ended elsewhere
 after 12,000 steps), and the same command still gives the same bytes
