@@ -1,4 +1,4 @@
-"""MJX's collision with its culls as ranks instead of sorts.
+"""MJX's collision with its culls as passes over the values instead of sorts.
 
 ``mjx.collision`` keeps, per group of geom pairs, the ``max_geom_pairs`` pairs whose bounding
 spheres are nearest (``jax.lax.top_k`` of minus their gap) and then the
@@ -7,10 +7,10 @@ batch: in ``maze64`` (a robot against 40 boxes, 4 pairs kept) the broad phase's 
 2.1 of 35.4 ns of device time per env-step on an H200
 (bench/results/kernel-profile-maze64-h200.md), for picking 4 of 40 values.
 
-:func:`smallest` picks the same indices as ``top_k(-values, k)`` without a sort: each value's
-place in ``top_k``'s stable total order (IEEE total order of the floats, equal values by
-index) is counted with comparisons, and the k first places are read off. It selects and
-computes nothing else, so :func:`collision` gives ``mjx.collision``'s contacts to the bit on
+:func:`smallest` picks the same indices as ``top_k(-values, k)`` without a sort, in k
+passes: the largest value not yet taken in ``top_k``'s order (IEEE total order of the
+floats, as integer keys), and of equal ones the lowest index. It selects and computes
+nothing else, so :func:`collision` gives ``mjx.collision``'s contacts to the bit on
 any device (tests/test_collision_mjx.py against ``top_k`` with ties, signed zeros and NaNs;
 tests/test_forward_mjx.py: MJX's position stage to the bit). ``forward_mjx`` steps with it.
 """
@@ -21,6 +21,9 @@ import jax
 import jax.numpy as jnp
 
 from .mjx_import import load_mjx
+
+# :func:`smallest` picks by passes up to this many values (k; MJX's culls here keep 4)
+MAX_PASSES = 16
 
 
 def _total_order_key(values: jax.Array) -> jax.Array:
@@ -34,13 +37,20 @@ def _total_order_key(values: jax.Array) -> jax.Array:
 
 def smallest(values: jax.Array, k: int) -> jax.Array:
     """(k,) indices of ``values`` (n,) as ``jax.lax.top_k(-values, k)[1]`` gives them: the
-    largest of ``-values`` first, equal ones by index."""
+    largest of ``-values`` first, equal ones by index. k passes over the values (``top_k``
+    itself for k > ``MAX_PASSES``)."""
+    if k > MAX_PASSES:
+        return jax.lax.top_k(-values, k)[1]
     key = _total_order_key(-values)
-    index = jnp.arange(values.shape[0])
-    # a value's place: how many come before it (larger, or equal and at a lower index)
-    before = (key[None, :] > key[:, None]) | ((key[None, :] == key[:, None]) & (index[None, :] < index[:, None]))
-    place = before.sum(axis=1)
-    return jnp.argmax(place[None, :] == jnp.arange(k)[:, None], axis=1).astype(jnp.int32)
+    lowest = jnp.array(jnp.iinfo(key.dtype).min, key.dtype)
+    taken = jnp.zeros(values.shape, bool)
+    picked = []
+    for _ in range(k):
+        best = jnp.max(jnp.where(taken, lowest, key))          # the largest key not yet taken
+        first = jnp.argmax((key == best) & ~taken)              # its lowest index
+        picked.append(first)
+        taken = taken | (jnp.arange(values.shape[0]) == first)
+    return jnp.stack(picked).astype(jnp.int32)
 
 
 def collision(m, d):

@@ -1,4 +1,4 @@
-"""``collision_mjx``: the culls as ranks pick ``top_k``'s indices, and its collision is
+"""``collision_mjx``: the culls as passes pick ``top_k``'s indices, and its collision is
 ``mjx.collision`` to the bit on robots pressing on walls and boxes."""
 
 import jax
@@ -12,7 +12,10 @@ from rcnav.sim.mjx_import import load_mjx
 
 pytestmark = pytest.mark.mjx
 
-SPECIAL = np.array([0.0, -0.0, 1.0, -1.0, 0.5, np.inf, -np.inf, np.nan, -np.nan], np.float32)
+# NaNs of both signs, among them the two whose negation is the extreme integer key
+EXTREME_NANS = np.array([0x7FFFFFFF, 0xFFFFFFFF, 0x7FC00001], np.uint32).view(np.float32)
+SPECIAL = np.concatenate([np.array([0.0, -0.0, 1.0, -1.0, 0.5, np.inf, -np.inf, np.nan, -np.nan], np.float32),
+                          EXTREME_NANS])
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
@@ -20,8 +23,8 @@ def test_smallest_picks_top_k_indices_with_ties_zeros_and_nans(dtype):
     rng = np.random.default_rng(0)
     with jax.enable_x64(dtype == np.float64):
         for trial in range(24):
-            n, k = int(rng.integers(2, 48)), int(rng.integers(1, 6))
-            k = min(k, n)
+            n = int(rng.integers(2, 48))
+            k = min(int(rng.integers(1, 20)), n)                      # past MAX_PASSES too
             if trial % 3 == 0:
                 values = rng.choice(SPECIAL, n)                       # many ties, signed zeros, NaNs of both signs
             elif trial % 3 == 1:
