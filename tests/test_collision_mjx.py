@@ -9,6 +9,7 @@ import pytest
 from rcnav.sim.backend_mjx import mjx_model
 from rcnav.sim.collision_mjx import collision, smallest
 from rcnav.sim.mjx_import import load_mjx
+from test_mjx_movers import random_robots
 
 pytestmark = pytest.mark.mjx
 
@@ -42,18 +43,14 @@ def test_collision_is_mjx_collision_to_the_bit(worlds):
     mjx = load_mjx()
     world = worlds("maze64_moving")
     model = mjx.put_model(mjx_model(world))
-    rng = np.random.default_rng(1)
-    n = 512
-    qpos = np.repeat(world.model.key_qpos[0][None], n, 0)
-    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (n, 2))
-    qpos[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    qpos = random_robots(world, 512, seed=1)
 
     def both(q):
         d = mjx.make_data(model).replace(qpos=q)
         d = mjx.kinematics(model, d)
         return mjx.collision(model, d)._impl.contact, collision(model, d)._impl.contact
 
-    want, got = jax.jit(jax.vmap(both))(jnp.asarray(qpos, jnp.float32))
+    want, got = jax.jit(jax.vmap(both))(qpos)
     assert int((np.asarray(want.dist) < 0).any(axis=1).sum()) > 20          # robots that touch something
     for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree.leaves(got)):
         np.testing.assert_array_equal(np.asarray(b), np.asarray(a), err_msg=jax.tree_util.keystr(path))

@@ -10,6 +10,7 @@ import pytest
 from rcnav.sim import forward_mjx
 from rcnav.sim.backend_mjx import mjx_model
 from rcnav.sim.mjx_import import load_mjx
+from test_mjx_movers import random_robots
 
 pytestmark = pytest.mark.mjx
 
@@ -38,20 +39,14 @@ def test_cholesky_of_an_indefinite_matrix_is_nan():
     assert np.isnan(u[1, 1])
 
 
-def _stages(model, d, mjx):
-    d = forward_mjx.fwd_position(model, d)
+def _stages(model, d, mjx, stages):
+    """A step's stages from ``stages`` (forward_mjx or mjx): (after the acceleration stage,
+    after the integrator)."""
+    d = stages.fwd_position(model, d)
     d = mjx.fwd_velocity(model, d)
     d = mjx.fwd_actuation(model, d)
-    d = forward_mjx.fwd_acceleration(model, d)
-    return d, forward_mjx.implicit(model, mjx.solve(model, d))
-
-
-def _mjx_stages(model, d, mjx):
-    d = mjx.fwd_position(model, d)
-    d = mjx.fwd_velocity(model, d)
-    d = mjx.fwd_actuation(model, d)
-    d = mjx.fwd_acceleration(model, d)
-    return d, mjx.implicit(model, mjx.solve(model, d))
+    d = stages.fwd_acceleration(model, d)
+    return d, stages.implicit(model, mjx.solve(model, d))
 
 
 @pytest.mark.slow
@@ -62,18 +57,13 @@ def test_stages_are_mjx_stages(worlds, monkeypatch, small):
     monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", small)
     world = worlds("maze64_moving")
     model = mjx.put_model(mjx_model(world))
-    rng = np.random.default_rng(2)
-    n = 256
-    qpos = np.repeat(world.model.key_qpos[0][None], n, 0)
-    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (n, 2))
-    qpos[:, 2] = rng.uniform(-np.pi, np.pi, n)
-    qvel = rng.normal(size=(n, 3)) * [0.3, 0.3, 1.0]
+    qpos, qvel = random_robots(world, 256, seed=2, velocities=True)
 
     def both(q, v):
         d = mjx.make_data(model).replace(qpos=q, qvel=v)
-        return _stages(model, d, mjx), _mjx_stages(model, d, mjx)
+        return _stages(model, d, mjx, forward_mjx), _stages(model, d, mjx, mjx)
 
-    got, want = jax.jit(jax.vmap(both))(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32))
+    got, want = jax.jit(jax.vmap(both))(qpos, qvel)
     assert int((np.asarray(want[0]._impl.contact.dist) < 0).any(axis=1).sum()) > 10   # robots touching
     for (path, a), b in zip(jax.tree_util.tree_leaves_with_path(want), jax.tree.leaves(got)):
         a, b, name = np.asarray(a), np.asarray(b), jax.tree_util.keystr(path)

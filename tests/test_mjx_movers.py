@@ -55,6 +55,30 @@ def run(world, movers: str, ls_iterations: int | None = None, *, seed: int = 3, 
     return out, runner.carry_to_host(carry)
 
 
+def random_robots(world, n: int, seed: int, velocities: bool = False):
+    """(qpos (n, nq)[, qvel (n, 3)]) float32: robots at uniform random positions and headings
+    over the world (and random velocities), many of them pressing on walls and boxes."""
+    rng = np.random.default_rng(seed)
+    qpos = np.repeat(world.model.key_qpos[0][None], n, 0)
+    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (n, 2))
+    qpos[:, 2] = rng.uniform(-np.pi, np.pi, n)
+    if not velocities:
+        return jnp.asarray(qpos, jnp.float32)
+    qvel = rng.normal(size=(n, 3)) * [0.3, 0.3, 1.0]
+    return jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32)
+
+
+def assert_rollouts_within_rounding(chunks_a, chunks_b) -> None:
+    """The same restarts and discrete readings to the bit, poses within 1e-4 m and distances
+    within 1e-3: two rollouts apart by float32 rounding only."""
+    for (full_a, resets_a), (full_b, resets_b) in zip(chunks_a, chunks_b):
+        np.testing.assert_array_equal(resets_a, resets_b)
+        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
+            np.testing.assert_array_equal(full_a[key], full_b[key], err_msg=key)
+        np.testing.assert_allclose(full_a["pose"], full_b["pose"], rtol=0, atol=1e-4)
+        np.testing.assert_allclose(full_a["distance"], full_b["distance"], rtol=0, atol=1e-3)
+
+
 def test_geoms_agree_with_mocap_bodies():
     # The two programs differ in shape (2 bodies against 6), so XLA rounds some float32
     # sums in another order: the poses part by float32 rounding only (measured 3.9e-6 m
@@ -62,12 +86,7 @@ def test_geoms_agree_with_mocap_bodies():
     # discrete reading, each mover's pose and the restarts are the same to the bit.
     world = movers_world()
     (chunks_m, carry_m), (chunks_g, carry_g) = run(world, "mocap"), run(world, "geoms")
-    for (full_m, resets_m), (full_g, resets_g) in zip(chunks_m, chunks_g):
-        np.testing.assert_array_equal(resets_m, resets_g)
-        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
-            np.testing.assert_array_equal(full_m[key], full_g[key], err_msg=key)
-        np.testing.assert_allclose(full_m["pose"], full_g["pose"], rtol=0, atol=1e-4)
-        np.testing.assert_allclose(full_m["distance"], full_g["distance"], rtol=0, atol=1e-3)
+    assert_rollouts_within_rounding(chunks_m, chunks_g)
     for a, b in zip(carry_m, carry_g):
         assert a.keys() == b.keys()
         for key in a:
@@ -155,12 +174,7 @@ def test_touch_readings_equal_mjx_sensor_pass(worlds):
     mjx = load_mjx()
     world = worlds("maze64_moving")
     sites, model = TouchSites.build(world.model, world.ids.touch_adr), mjx.put_model(world.model)
-    rng = np.random.default_rng(0)
-    n = 2000
-    qpos = np.repeat(world.model.key_qpos[0][None], n, 0)
-    qpos[:, :2] = rng.uniform(0.1, np.asarray(world.spec.size) - 0.1, (n, 2))
-    qpos[:, 2] = rng.uniform(-np.pi, np.pi, n)
-    qvel = rng.normal(size=(n, 3)) * [0.3, 0.3, 1.0]
+    qpos, qvel = random_robots(world, 2000, seed=0, velocities=True)
     reset = mujoco.MjData(world.model)
 
     def step(q, v):
@@ -169,7 +183,7 @@ def test_touch_readings_equal_mjx_sensor_pass(worlds):
         d = mjx.step(model, d)
         return d.sensordata[world.ids.touch_adr], touch_readings(sites, d)
 
-    want, got = map(np.asarray, jax.jit(jax.vmap(step))(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32)))
+    want, got = map(np.asarray, jax.jit(jax.vmap(step))(qpos, qvel))
     assert (want.sum(-1) > 0).sum() > 300
     np.testing.assert_array_equal(got > 0, want > 0)            # the contact readings
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=0)    # the forces, to the sums' rounding

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rcnav.sim import forward_mjx, solve_mjx
-from test_mjx_movers import STEPS, movers_world, run
+from test_mjx_movers import STEPS, assert_rollouts_within_rounding, movers_world, run
 
 pytestmark = [pytest.mark.slow, pytest.mark.mjx]   # not in the fast subset (-m 'not slow')
 
@@ -46,9 +46,4 @@ def test_compact_solve_is_mjx_step_to_the_bit(monkeypatch):
 
     monkeypatch.setattr(forward_mjx, "SMALL_FACTOR", True)
     chunks_s, _ = run(world, "geoms", seed=5, batch=BATCH, compact_solve=True)
-    for (full_s, resets_s), (full_w, resets_w) in zip(chunks_s, chunks_w):
-        np.testing.assert_array_equal(resets_s, resets_w)
-        for key in ("colour", "contact", "location", "event", "targets", "obstacles", "steering"):
-            np.testing.assert_array_equal(full_s[key], full_w[key], err_msg=key)
-        np.testing.assert_allclose(full_s["pose"], full_w["pose"], rtol=0, atol=1e-4)
-        np.testing.assert_allclose(full_s["distance"], full_w["distance"], rtol=0, atol=1e-3)
+    assert_rollouts_within_rounding(chunks_s, chunks_w)
