@@ -13,7 +13,8 @@ Here the factorisation and the two triangular solves of a dense inertia of at mo
 :func:`cho_solve`): XLA fuses them with the arithmetic around them. The factors are those of
 ``jax.scipy.linalg.cho_factor`` (upper, ``lower=False``) up to float32 rounding, but not to
 the bit (the libraries sum in their own order), so with ``SMALL_FACTOR`` on the step is
-``mjx.step`` within rounding (tests/test_forward_mjx.py) and C MuJoCo's within the stated
+``mjx.step`` within rounding (tests/test_forward_mjx.py: one step of 256 robots;
+tests/test_solve_mjx.py: rollouts through contacts) and C MuJoCo's within the stated
 tolerances (tests/test_mjx_equals_c.py); with it off, :func:`fwd_position`,
 :func:`fwd_acceleration` and :func:`implicit` are MJX's (mujoco-mjx 4.1.0, the pinned release)
 to the bit, collision included. The same command still gives the same bytes: nothing here
