@@ -119,7 +119,6 @@ def mjx_model(world: SimWorld, movers: str = "geoms") -> mujoco.MjModel:
         np.array_equal(getattr(model, f), getattr(own, f))
         for f in ("geom_type", "geom_size", "geom_group", "geom_contype", "geom_conaffinity", "geom_rgba",
                   "geom_friction", "geom_solref", "geom_solimp", "geom_condim", "geom_matid"))
-    same &= model.opt.timestep == own.opt.timestep and model.opt.integrator == own.opt.integrator
     same &= model.nsensordata == own.nsensordata and all(
         np.array_equal(getattr(model, f), getattr(own, f)) for f in ("sensor_type", "sensor_adr"))
     same &= np.array_equal(model.sensor_objtype, own.sensor_objtype)

@@ -43,13 +43,14 @@ def smallest(values: jax.Array, k: int) -> jax.Array:
         return jax.lax.top_k(-values, k)[1]
     key = _total_order_key(-values)
     lowest = jnp.array(jnp.iinfo(key.dtype).min, key.dtype)
+    index = jnp.arange(values.shape[0])
     taken = jnp.zeros(values.shape, bool)
     picked = []
     for _ in range(k):
         best = jnp.max(jnp.where(taken, lowest, key))          # the largest key not yet taken
         first = jnp.argmax((key == best) & ~taken)              # its lowest index
         picked.append(first)
-        taken = taken | (jnp.arange(values.shape[0]) == first)
+        taken = taken | (index == first)
     return jnp.stack(picked).astype(jnp.int32)
 
 
@@ -94,4 +95,3 @@ def collision(m, d):
     contacts = sum([condim_groups[k] for k in sorted(condim_groups)], [])
     contact = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *contacts)
     return d.tree_replace({"_impl.contact": contact})
-
